@@ -47,5 +47,5 @@ setup(
     maintainer_email='ptc@example.org',
     description='Predefined-time hierarchical task control for a KUKA youBot (ROS 2 Jazzy).',
     license='BSD-3-Clause',
-    entry_points={'console_scripts': ['ptc = ptc_controller.cli:main']},
+    entry_points={'console_scripts': ['ptc = ptc_controller.tools.cli:main']},
 )

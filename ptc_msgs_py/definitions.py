@@ -60,7 +60,7 @@ def msg_path(type_name: str) -> Path:
     """The installed ``.msg`` file of ``type_name``."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
-    from ptc_controller.paths import ensure_ament_prefix
+    from ptc_controller.core.paths import ensure_ament_prefix
     ensure_ament_prefix()  # this interpreter's prefix (the venv) holds the message packages
     package, namespace, name = split_type_name(type_name)
     try:

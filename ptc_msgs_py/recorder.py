@@ -466,14 +466,14 @@ def _make_executor(kind, context):
 
 
 def main(argv=None) -> int:
-    from ptc_controller.paths import ensure_ament_prefix
+    from ptc_controller.core.paths import ensure_ament_prefix
     ensure_ament_prefix()
     args = parse_args(sys.argv[1:] if argv is None else argv)
     meta = parse_meta(args.meta)
     topic_list = resolve_topics(args.topics)
 
     profile = use_deep_dds_queues() if args.deep_queues else None
-    from ptc_controller.rosnode import StopFlag, ros_context
+    from ptc_msgs_py.rosnode import StopFlag, ros_context
     stop = StopFlag().install()
     from rclpy.parameter import Parameter
 

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ptc_controller.rosnode import StopFlag, Throttle, add_loop_arguments, ros_context
+from ptc_msgs_py.rosnode import StopFlag, Throttle, add_loop_arguments, ros_context
 
 MARKER_PERIOD = 0.04      # s of sim time: 25 Hz 3-D view
 STATUS_PERIOD = 0.1       # s of sim time
@@ -120,7 +120,7 @@ class HoldingBrake:
         self.q_b = self.world.state()[0]
 
     def torques(self):
-        from ptc_controller.actuation import actuators_from_generalized
+        from ptc_controller.core.actuation import actuators_from_generalized
         w = self.world
         if self.q_b is None:
             self.engage()
@@ -421,7 +421,7 @@ def main(argv=None) -> int:
     stop = StopFlag().install()
     from rclpy.executors import SingleThreadedExecutor
 
-    from ptc_controller import cases
+    from ptc_controller.core import cases
     from ptc_sim.world import PaperDisturbance, World
 
     disturbance = PaperDisturbance() if args.disturbance else None
@@ -429,7 +429,7 @@ def main(argv=None) -> int:
                   disturbance=disturbance)
     q0, _, _ = cases.start(args.case)
     world.reset(q0)
-    from ptc_controller.node import WaitLoop, apply_scheduling, settle_before_loop
+    from ptc_controller.node.controller_node import WaitLoop, apply_scheduling, settle_before_loop
     rt_note = apply_scheduling(args)
     with ros_context('ptc_sim') as node:
         sim = SimNode(node, world, args, fast_io=args.messages == 'cdr')

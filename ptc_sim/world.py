@@ -27,7 +27,7 @@ Physics set-up (each point checked in test/test_world.py against Pinocchio):
 
 Actuation: 9 actuator torques (wheel_fl, wheel_fr, wheel_bl, wheel_br, arm_joint_1..5) are
 clamped to +-torque_limit and mapped to the 8 generalized forces by paper eq. 26
-(:func:`ptc_controller.actuation.generalized_from_actuators`) with the current yaw, every step.
+(:func:`ptc_controller.core.actuation.generalized_from_actuators`) with the current yaw, every step.
 
 Disturbance: a world-frame force f(t) at the ``end_effector`` point, applied as its exact
 generalized equivalent J_p(q)^T f (paper section 5: rho = J^T f_rho), J_p from Pinocchio on the
@@ -40,8 +40,10 @@ import math
 import numpy as np
 import pybullet as p
 
-from ptc_controller import actuation, paths
-from ptc_controller.model import EE_FRAME, JOINT_NAMES
+from ptc_controller.core import actuation
+
+from ptc_controller.core import paths
+from ptc_controller.core.model import EE_FRAME, JOINT_NAMES
 
 GRAVITY = -9.81
 # brake damping D [N s/m, N m s/rad] per generalized coordinate: -D qd, then clamped
@@ -261,7 +263,7 @@ class World:
     def _disturbance_torque(self, force) -> np.ndarray:
         """J_p(q)^T f for a world-frame force f at the end_effector point (8,)."""
         if self._model is None:
-            from ptc_controller.model import RobotModel
+            from ptc_controller.core.model import RobotModel
             self._model = RobotModel(self.urdf_path)
         self.last_disturbance_force[:] = force
         jac = self._model.ee_jacobian(self._q)

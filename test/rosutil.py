@@ -1,7 +1,7 @@
-"""Isolation helpers for tests that start real ROS 2 nodes (see ptc_controller.launch).
+"""Isolation helpers for tests that start real ROS 2 nodes (see ptc_controller.tools.launcher).
 
 One ROS_DOMAIN_ID per test run (conftest.py), localhost discovery, children in their own
 process group ended by pid, waits on conditions with timeouts.
 """
-from ptc_controller.launch import (PTC, Child, TopicProbe, choose_domain_id,  # noqa: F401
+from ptc_controller.tools.launcher import (PTC, Child, TopicProbe, choose_domain_id,  # noqa: F401
                                    isolate_environment, wait_for)

@@ -1,0 +1,244 @@
+"""Controller parameters: the ``Gains`` dataclass and loading/validation of the YAML files.
+
+Files (installed under share/ptc_controller/config/, see paths.py):
+- ``controller.yaml``: controller kind (stc | pd), gain-set name, t_s, model scale, topic
+  names, joint and actuator names;
+- ``gains_<name>.yaml``: one gain set with its provenance (``gains_paper.yaml`` = the paper's
+  Section 5, ``gains_derived.yaml`` = written by ``ptc gains``). A gain set may give any
+  subset of the Gains fields except t_s (a scenario setting, taken from controller.yaml or the
+  command line); the rest keep the defaults below.
+
+Every problem is a ValueError naming the field (negative gain, t_s <= 0, wrong joint list,
+unknown key, ...), so nodes can refuse to start with a clear message.
+"""
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import yaml
+
+from ptc_controller.core import paths
+
+CONTROLLER_KINDS = ('stc', 'pd')
+TASK_DIM = 6  # pose task coordinates x, y, z, qx, qy, qz
+TOPIC_KEYS = ('joint_states', 'commands', 'goal')
+PER_COORDINATE = ('k_fr', 'k1', 'k2', 'pd_kp', 'pd_kd')
+META_KEYS = ('name', 'provenance', 'derivation')
+
+
+@dataclass(frozen=True)
+class Gains:
+    """All gains of the controller. Defaults: the paper's Section 5 plus documented additions.
+
+    t_s                 predefined convergence time [s] (paper: 4)
+    k_fr, k1, k2        eq. 6 (paper: 30, 8, 6); scalar or 6 values (x, y, z, qx, qy, qz)
+    tbg_degree          r of eq. 2 (paper: 5)
+    kp_limit, kd_limit  eq. 29 (paper: 50, 40)
+    buffer_fraction     beta / joint range (paper: 0.1)
+    ramp_fraction       depth of the activation ramp / beta (ours: the row is fully active
+                        over the inner half of the buffer; see tasks/joint_limits.py)
+    pd_kp, pd_kd        the PD-like baseline u = -K_p e - K_d e' (ours: critically damped
+                        K_d ~ 2 sqrt(K_p); K_p = 5, K_d = 4.5 reaches ~1 mm at 4 s with a
+                        perfect model, findings.md; the paper does not give its PD gains)
+    posture_kp/kd       null-space arm posture level (ours; tasks/posture.py), critically
+                        damped K_d = 2 sqrt(K_p)
+    posture_reference   'start' (arm shape at the goal's start) or 'mid' (mid-range)
+    damping_threshold   eigenvalue below which the hierarchy's inverse is damped (hierarchy.py)
+    antiwindup_time     T_aw of the STC integrator's back-calculation (super_twisting.py);
+                        0 disables it. It acts only where the hierarchy cannot realise u.
+    """
+    t_s: float = 4.0
+    k_fr: object = 30.0
+    k1: object = 8.0
+    k2: object = 6.0
+    tbg_degree: int = 5
+    kp_limit: float = 50.0
+    kd_limit: float = 40.0
+    buffer_fraction: float = 0.1
+    ramp_fraction: float = 0.5
+    pd_kp: object = 5.0
+    pd_kd: object = 4.5
+    posture_kp: float = 25.0
+    posture_kd: float = 10.0
+    posture_reference: str = 'start'
+    damping_threshold: float = 1e-3
+    antiwindup_time: float = 0.05
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in PER_COORDINATE:
+                object.__setattr__(self, f.name, _gain_vector(f.name, value))
+            elif f.name == 'posture_reference':
+                if value not in ('start', 'mid'):
+                    raise ValueError(f"gains.posture_reference must be 'start' or 'mid', "
+                                     f'got {value!r}')
+            elif f.name == 'tbg_degree':
+                if isinstance(value, bool) or not isinstance(value, int) or not 5 <= value <= 15:
+                    raise ValueError(f'gains.tbg_degree must be an integer in [5, 15], '
+                                     f'got {value!r}')
+            else:
+                object.__setattr__(self, f.name, _nonnegative(f.name, value))
+        if self.t_s <= 0.0:
+            raise ValueError(f'gains.t_s must be > 0 s, got {self.t_s!r}')
+        if not 0.0 < self.buffer_fraction < 0.5:
+            raise ValueError(f'gains.buffer_fraction must be in (0, 0.5), got '
+                             f'{self.buffer_fraction!r}')
+        if not 0.0 < self.ramp_fraction <= 1.0:
+            raise ValueError(f'gains.ramp_fraction must be in (0, 1], got {self.ramp_fraction!r}')
+
+    def as_dict(self):
+        """Plain YAML/JSON-able values (per-coordinate gains as lists when they differ)."""
+        out = {}
+        for key, value in asdict(self).items():
+            if isinstance(value, tuple):
+                value = value[0] if len(set(value)) == 1 else list(value)
+            out[key] = value
+        return out
+
+
+def _nonnegative(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'gains.{name} must be a number, got {value!r}')
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f'gains.{name} must be finite and >= 0, got {value!r}')
+    return value
+
+
+def _gain_vector(name, value):
+    """Scalar -> 6 equal values; list -> exactly 6 values; all finite and >= 0."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != TASK_DIM:
+            raise ValueError(f'gains.{name} needs 1 or {TASK_DIM} values (x, y, z, qx, qy, qz), '
+                             f'got {len(value)}')
+        return tuple(_nonnegative(name, v) for v in value)
+    return (_nonnegative(name, value),) * TASK_DIM
+
+
+# ------------------------------------------------------------------------------ files
+def _read_yaml(path):
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f'parameter file not found: {path}')
+    with open(path) as fh:
+        try:
+            data = yaml.safe_load(fh) or {}
+        except yaml.YAMLError as exc:
+            raise ValueError(f'{path}: not valid YAML: {exc}') from None
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: expected a mapping at the top level')
+    return data
+
+
+def gains_path(name):
+    """config/gains_<name>.yaml, or ``name`` itself when it is a path to a YAML file."""
+    name = str(name)
+    if name.endswith(('.yaml', '.yml')) or '/' in name:
+        return Path(name)
+    if not name or not all(c.isalnum() or c in '_-' for c in name):
+        raise ValueError(f'gains: invalid gain-set name {name!r} (letters, digits, _ and -)')
+    return paths.config_path(f'gains_{name}.yaml')
+
+
+@dataclass(frozen=True)
+class GainSet:
+    name: str
+    path: Path
+    gains: Gains
+    provenance: object = None
+    derivation: object = None
+
+
+def load_gain_set(name, t_s=None, params_file=None):
+    """Read one gain set; t_s from the argument, else controller.yaml, else Gains' default."""
+    path = gains_path(name)
+    data = _read_yaml(path)
+    known = {f.name for f in fields(Gains)} - {'t_s'}
+    unknown = sorted(set(data) - known - set(META_KEYS))
+    if unknown:
+        raise ValueError(f'{path}: unknown key(s) {unknown}; allowed: {sorted(known)} and '
+                         f'{list(META_KEYS)}')
+    if t_s is None:
+        t_s = _controller_yaml(params_file).get('t_s', Gains.t_s)
+    values = {k: v for k, v in data.items() if k in known}
+    try:
+        gains = Gains(t_s=t_s, **values)
+    except ValueError as exc:
+        raise ValueError(f'{path}: {exc}') from None
+    return GainSet(str(data.get('name', name)), path, gains, data.get('provenance'),
+                   data.get('derivation'))
+
+
+def load_gains(name, t_s=None, params_file=None) -> Gains:
+    return load_gain_set(name, t_s, params_file).gains
+
+
+def _controller_yaml(params_file=None):
+    path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
+    return _read_yaml(path)
+
+
+@dataclass(frozen=True)
+class Settings:
+    controller: str
+    gains_name: str
+    gains: Gains
+    model_scale: float
+    topics: dict
+    joint_names: tuple
+    actuator_names: tuple
+    gains_path: Path = None
+    gains_provenance: object = None
+    params_path: Path = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def t_s(self):
+        return self.gains.t_s
+
+
+def _check_names(key, value, expected):
+    if not isinstance(value, (list, tuple)) or tuple(value) != tuple(expected):
+        raise ValueError(f'controller.yaml: {key} must be exactly {list(expected)} '
+                         f'(this order), got {value!r}')
+    return tuple(value)
+
+
+def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None):
+    """controller.yaml merged with command-line overrides (None = keep the file's value)."""
+    from ptc_controller.core.actuation import ACTUATOR_NAMES
+    from ptc_controller.core.model import JOINT_NAMES
+    path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
+    data = _read_yaml(path)
+    allowed = {'controller', 'gains', 't_s', 'model_scale', 'topics', 'joint_names',
+               'actuator_names'}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ValueError(f'{path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
+    kind = controller if controller is not None else data.get('controller', 'stc')
+    if kind not in CONTROLLER_KINDS:
+        raise ValueError(f'controller must be one of {CONTROLLER_KINDS}, got {kind!r}')
+    scale = model_scale if model_scale is not None else data.get('model_scale', 1.0)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (
+            math.isfinite(scale) and scale > 0.0):
+        raise ValueError(f'model_scale must be a finite number > 0, got {scale!r}')
+    t_s = t_s if t_s is not None else data.get('t_s', Gains.t_s)
+    gains_name = gains if gains is not None else data.get('gains', 'paper')
+    gain_set = load_gain_set(gains_name, t_s=t_s, params_file=path)
+    topics = data.get('topics', {})
+    if not isinstance(topics, dict) or sorted(topics) != sorted(TOPIC_KEYS):
+        raise ValueError(f'{path}: topics must give exactly {list(TOPIC_KEYS)}, got {topics!r}')
+    for key, name in topics.items():
+        if not isinstance(name, str) or not name.startswith('/'):
+            raise ValueError(f'{path}: topics.{key} must be an absolute topic name, got {name!r}')
+    joints = _check_names('joint_names', data.get('joint_names', list(JOINT_NAMES)), JOINT_NAMES)
+    acts = _check_names('actuator_names', data.get('actuator_names', list(ACTUATOR_NAMES)),
+                        ACTUATOR_NAMES)
+    return Settings(kind, str(gains_name), gain_set.gains, float(scale), dict(topics), joints,
+                    acts, gain_set.path, gain_set.provenance, path)
+
+
+def with_gains(gains: Gains, **changes) -> Gains:
+    """A copy of ``gains`` with some fields changed (validated again)."""
+    return replace(gains, **changes)

@@ -1,0 +1,80 @@
+"""Small rclpy plumbing shared by every ptc node: init/shutdown and clean signal handling.
+
+Nodes started in the background by a shell ignore SIGINT unless it is reset, so both
+SIGINT and SIGTERM are handled explicitly: they stop the spin loop, and the node closes
+its files and exits 0.
+"""
+import contextlib
+import signal
+import threading
+import time
+
+LOG_THROTTLE = 2.0  # wall seconds between repeated warnings of one kind
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; nodes poll it in their loops."""
+
+    def __init__(self):
+        self.event = threading.Event()
+        self.signal_name = None
+
+    def install(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, _frame):
+        self.signal_name = signal.Signals(signum).name
+        self.event.set()
+
+    def __bool__(self):
+        return self.event.is_set()
+
+
+@contextlib.contextmanager
+def ros_context(node_name, args=None, **node_kwargs):
+    """rclpy initialised in its own context, with one node; shut down on exit.
+
+    rclpy's own signal handlers are disabled (``signal_handler_options=NO``) so the
+    StopFlag above decides how a node stops.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(node_name, context=context, **node_kwargs)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        if context.ok():
+            rclpy.shutdown(context=context)
+
+
+class Throttle:
+    """At most one log line per ``period`` wall seconds per key."""
+
+    def __init__(self, logger, period=LOG_THROTTLE):
+        self.logger, self.period, self._last = logger, period, {}
+
+    def warn(self, key, text):
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.period:
+            self._last[key] = now
+            self.logger.warning(text)
+
+
+def add_loop_arguments(ap, messages_help):
+    """The options both nodes share: timing statistics, loop, message path, scheduling."""
+    ap.add_argument('--stats', default=None, metavar='FILE',
+                    help='write wall-clock timing statistics (JSON, see TickStats) at exit')
+    ap.add_argument('--executor', choices=('waitset', 'rclpy'), default='waitset',
+                    help="waitset = ptc_controller.node.controller_node.WaitLoop (default); rclpy = rclpy's "
+                         'SingleThreadedExecutor.spin_once (slower; for comparison)')
+    ap.add_argument('--messages', choices=('cdr', 'rclpy'), default='cdr', help=messages_help)
+    ap.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                    help='run under SCHED_FIFO priority N (1-99; needs CAP_SYS_NICE; '
+                         'default 0 = the normal scheduler), see README "Performance"')
+    ap.add_argument('--cpu', type=int, default=None, metavar='N',
+                    help='pin the node (and its DDS threads) to CPU N (default: any)')

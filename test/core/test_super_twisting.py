@@ -1,0 +1,86 @@
+"""Theorem 1 on the perturbed double integrator eq. 1 (rho = 2 sin t), and the PD-like law.
+
+The plant is integrated exactly over each control period: u is held (zero-order hold) and
+rho(t) = 2 sin t is integrated analytically,
+    e2(t+h) = e2 + h u + 2 (cos t - cos(t+h)),
+    e1(t+h) = e1 + h e2 + h^2 u / 2 + 2 (sin t - sin(t+h) + h cos t),
+so the only discretisation left is the controller's own (sampled u, Euler integrator v).
+"""
+import numpy as np
+import pytest
+
+from ptc_controller.core.super_twisting import PDLike, SuperTwisting, pd_law
+from ptc_controller.core.tbg import TimeBaseGenerator
+
+DT = 0.002
+T_S = 4.0
+
+
+def plant_step(e1, e2, u, t, h):
+    c0, c1, s0, s1 = np.cos(t), np.cos(t + h), np.sin(t), np.sin(t + h)
+    e1n = e1 + h * e2 + 0.5 * h * h * u + 2.0 * (s0 - s1 + h * c0)
+    e2n = e2 + h * u + 2.0 * (c0 - c1)
+    return e1n, e2n
+
+
+def run(e1i, e2i, t_i, k_fr=30.0, k1=8.0, k2=6.0, after=2.0):
+    m = e1i.size
+    tbg = TimeBaseGenerator(T_S, t_i=t_i)
+    stc = SuperTwisting(m, k_fr, k1, k2)
+    e1, e2 = e1i.copy(), e2i.copy()
+    n = int(round((T_S + after) / DT))
+    times = t_i + DT * np.arange(n + 1)
+    hist = np.empty((n + 1, m))
+    for k in range(n + 1):
+        t = times[k]
+        hist[k] = e1
+        if k == n:
+            break
+        h1, h2, h1d, h2d, h1dd, h2dd = tbg.evaluate_scalar(t)
+        u = stc.update(e1, e2, h1 * e1i + h2 * e2i, h1d * e1i + h2d * e2i,
+                       h1dd * e1i + h2dd * e2i, DT)
+        e1, e2 = plant_step(e1, e2, u, t, DT)
+    return times, hist
+
+
+@pytest.mark.parametrize('t_i', [0.0, 1.3, 500.0])
+def test_theorem1_predefined_time_under_disturbance(t_i):
+    e1i = np.array([1.0, -0.5, 0.01, 0.0, 2.0, -3.0])
+    e2i = np.array([0.0, 2.0, -1.0, 3.0, -4.0, 0.5])
+    times, hist = run(e1i, e2i, t_i)
+    k_f = int(round(T_S / DT))
+    assert np.isclose(times[k_f], t_i + T_S)
+    err_tf = np.abs(hist[k_f])
+    err_after = np.abs(hist[k_f:]).max(axis=0)
+    print(f't_i={t_i}: |e1(t_f)| max {err_tf.max():.2e}, after t_f max {err_after.max():.2e}')
+    assert np.all(err_tf <= 1e-5)
+    assert np.all(err_after <= 1e-5)
+
+
+def test_without_integrator_disturbance_is_not_rejected():
+    """Control: with k1 = k2 = 0 the same plant keeps an error (the STC term matters)."""
+    e1i = np.array([1.0])
+    times, hist = run(e1i, np.array([0.0]), 0.0, k1=0.0, k2=0.0)
+    k_f = int(round(T_S / DT))
+    assert np.abs(hist[k_f:]).max() > 1e-3
+
+
+def test_reset_and_per_coordinate_gains():
+    stc = SuperTwisting(3, 30.0, [1.0, 2.0, 3.0], 6.0)
+    u = stc.update(np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 0.01)
+    s = 30.0
+    np.testing.assert_allclose(u, -np.array([1.0, 2.0, 3.0]) * np.sqrt(s))
+    assert np.all(stc.v == 0.0)      # nothing elapsed under a held sign yet
+    stc.update(np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 0.01)
+    np.testing.assert_allclose(stc.v, -6.0 * 0.01 * np.ones(3))
+    stc.reset()
+    assert np.all(stc.v == 0.0)
+    with pytest.raises(ValueError):
+        SuperTwisting(3, 30.0, -1.0, 6.0)
+
+
+def test_pd_like():
+    pd = PDLike(2, 5.0, 4.5)
+    u = pd.update(np.array([1.0, -2.0]), np.array([0.5, 0.0]), None, None, None, DT)
+    np.testing.assert_allclose(u, pd_law(np.array([1.0, -2.0]), np.array([0.5, 0.0]), 5.0, 4.5))
+    np.testing.assert_allclose(u, [-5.0 - 2.25, 10.0])

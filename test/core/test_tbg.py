@@ -1,0 +1,104 @@
+"""TBG (eq. 2-4): boundary conditions, continuity, late windows, closed form vs KKT."""
+import numpy as np
+import pytest
+
+from ptc_controller.core.tbg import (TimeBaseGenerator, closed_form_coefficients, kkt_coefficients,
+                                normalized_coefficients)
+
+
+def conditions(tbg):
+    t_i, t_f = tbg.t_i, tbg.t_f
+    h0, hd0, hdd0 = tbg.evaluate(t_i)
+    hf, hdf, hddf = tbg.evaluate(t_f)
+    return h0, hd0, hdd0, hf, hdf, hddf
+
+
+@pytest.mark.parametrize('r', [5, 6, 7, 9])
+@pytest.mark.parametrize('t_s', [0.5, 4.0, 10.0])
+@pytest.mark.parametrize('t_i', [0.0, 3.7, 500.0])
+def test_conditions_eq3(r, t_s, t_i):
+    tbg = TimeBaseGenerator(t_s, r=r, t_i=t_i)
+    h0, hd0, hdd0, hf, hdf, hddf = conditions(tbg)
+    # eq. 3: h1(t_i) = h2'(t_i) = 1, h2(t_i) = h1'(t_i) = 0; eq. 4: h''(t_i) = 0
+    np.testing.assert_allclose(h0, [1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(hd0, [0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(hdd0, [0.0, 0.0], atol=1e-12)
+    # everything vanishes at t_f (relative to the scale of each quantity)
+    scale = np.array([1.0, t_s])
+    np.testing.assert_allclose(hf / scale, 0.0, atol=1e-12)
+    np.testing.assert_allclose(hdf * np.array([t_s, 1.0]), 0.0, atol=1e-12)
+    np.testing.assert_allclose(hddf * np.array([t_s ** 2, t_s]), 0.0, atol=1e-11)
+
+
+@pytest.mark.parametrize('r', [5, 8])
+def test_zero_outside_and_continuous_at_tf(r):
+    tbg = TimeBaseGenerator(4.0, r=r, t_i=500.0)
+    eps = 1e-9
+    for t in (499.0, 500.0 - eps, 504.0 + eps, 510.0):
+        for arr in tbg.evaluate(t):
+            assert np.all(arr == 0.0)
+    # continuity at t_f: left limit equals the (zero) value after t_f
+    for arr in tbg.evaluate(504.0 - 1e-7):
+        assert np.max(np.abs(arr)) < 1e-6
+
+
+def test_derivatives_consistent_with_values():
+    tbg = TimeBaseGenerator(4.0, r=7, t_i=2.0)
+    t = np.linspace(2.01, 5.99, 200)
+    dt = 1e-6
+    h, hd, hdd = tbg.evaluate(t)
+    hp, hdp, _ = tbg.evaluate(t + dt)
+    hm, hdm, _ = tbg.evaluate(t - dt)
+    np.testing.assert_allclose((hp - hm) / (2 * dt), hd, atol=1e-7)
+    np.testing.assert_allclose((hdp - hdm) / (2 * dt), hdd, atol=1e-6)
+
+
+def test_closed_form_equals_kkt():
+    np.testing.assert_allclose(kkt_coefficients(5), closed_form_coefficients(), atol=1e-12)
+    x = np.linspace(0, 1, 11)
+    h1 = 1 - 10 * x ** 3 + 15 * x ** 4 - 6 * x ** 5
+    tbg = TimeBaseGenerator(4.0, r=5, t_i=0.0)
+    np.testing.assert_allclose(tbg.evaluate(4.0 * x)[0][:, 0], h1, atol=1e-14)
+
+
+def test_kkt_is_least_jerk():
+    """For r > 5 any other feasible polynomial has at least the KKT solution's jerk cost."""
+    from ptc_controller.core.tbg import _constraints, _jerk_gram
+    r = 8
+    C, _ = _constraints(r)
+    Q = _jerk_gram(r)
+    c = kkt_coefficients(r)
+    null = np.linalg.svd(C)[2][C.shape[0]:].T  # directions keeping eq. 3
+    rng = np.random.default_rng(1)
+    for j in range(2):
+        best = c[j] @ Q @ c[j]
+        for _ in range(20):
+            other = c[j] + null @ rng.standard_normal(null.shape[1]) * 0.1
+            assert other @ Q @ other >= best - 1e-12
+
+
+def test_scalar_fast_path_matches_vector():
+    for r in (5, 6):
+        tbg = TimeBaseGenerator(4.0, r=r, t_i=500.0)
+        for t in (499.0, 500.0, 501.3, 503.999, 504.0, 504.5):
+            h, hd, hdd = tbg.evaluate(t)
+            np.testing.assert_allclose(tbg.evaluate_scalar(t),
+                                       [h[0], h[1], hd[0], hd[1], hdd[0], hdd[1]], atol=1e-12)
+
+
+def test_vectorised_shape_and_cache():
+    tbg = TimeBaseGenerator(4.0)
+    h, hd, hdd = tbg.evaluate(np.zeros((3, 4)))
+    assert h.shape == hd.shape == hdd.shape == (3, 4, 2)
+    assert normalized_coefficients(7) is normalized_coefficients(7)
+
+
+@pytest.mark.parametrize('bad', [0.0, -1.0, float('nan')])
+def test_rejects_bad_ts(bad):
+    with pytest.raises(ValueError):
+        TimeBaseGenerator(bad)
+
+
+def test_rejects_bad_degree():
+    with pytest.raises(ValueError):
+        normalized_coefficients(4)

@@ -1,0 +1,232 @@
+"""Property-based (hypothesis): random and malformed input never escapes as an exception
+and never becomes a non-finite or over-ceiling torque.
+
+The ceiling is what the simulator would reject: 10x the actuator limit (interface.md).
+Decision (README "Safety and bad input"): the controller may command up to that ceiling;
+between the limit and the ceiling the simulator clamps and counts (its actuator model);
+beyond it, or non-finite, the controller withholds the command and drops to holding.
+"""
+import math
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import PoseStamped
+from hypothesis import HealthCheck, given, settings, strategies as st
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from test_robustness import CEILING, LIMIT, make_controller_node
+
+from ptc_controller.core import cases
+
+from ptc_controller.core import gains as params
+from ptc_controller.core.model import JOINT_NAMES
+from ptc_msgs_py.conversions import (QUATERNION_NORM_TOLERANCE, JointStateReader,
+                                     command_from_msg, goal_from_msg)
+
+# absurd-but-finite inputs overflow inside numpy on purpose: the outcome is what is tested
+pytestmark = pytest.mark.filterwarnings('ignore::RuntimeWarning')
+SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                      HealthCheck.data_too_large])
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+big_float = st.floats(min_value=-1e12, max_value=1e12, allow_nan=False)
+names_pool = st.sampled_from(list(JOINT_NAMES) + ['wheel_fl', 'gripper', '', 'base_x '])
+stamps = st.tuples(st.integers(-2**31, 2**31 - 100), st.integers(0, 2**32 - 1))
+
+
+def set_stamp(stamp, sec_nsec):
+    stamp.sec, stamp.nanosec = sec_nsec
+
+
+@st.composite
+def joint_states(draw, t=None):
+    """Anything a publisher could send on /joint_states, or (half the time) a plausible
+    state near a real configuration with a stamp near ``t``."""
+    msg = JointState()
+    if t is not None and draw(st.booleans()):
+        q = cases.start(draw(st.sampled_from([1, 2, 3])))[0]
+        q = q + np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=8, max_size=8)))
+        qd = draw(st.lists(st.floats(-3.0, 3.0), min_size=8, max_size=8))
+        order = draw(st.permutations(list(range(8))))
+        msg.name = [JOINT_NAMES[i] for i in order]
+        msg.position = [float(q[i]) for i in order]
+        msg.velocity = [float(qd[i]) for i in order]
+        dt = draw(st.sampled_from([0.0, 0.002, 0.002, 0.002, 0.004, -0.002, 0.05, -5.0]))
+        ns = max(int(round((t + dt) * 1e9)), 0)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        return msg
+    if draw(st.booleans()):
+        names = list(JOINT_NAMES) + draw(st.lists(names_pool, max_size=2))
+    else:
+        names = draw(st.lists(names_pool, max_size=10))
+    msg.name = names
+    n = len(names) + draw(st.sampled_from([0, 0, 0, -1, 1]))
+    msg.position = draw(st.lists(st.one_of(any_float, big_float), min_size=max(n, 0),
+                                 max_size=max(n, 0)))
+    m = len(names) + draw(st.sampled_from([0, 0, -1]))
+    msg.velocity = draw(st.lists(st.one_of(any_float, big_float), min_size=max(m, 0),
+                                 max_size=max(m, 0)))
+    set_stamp(msg.header.stamp, draw(stamps))
+    return msg
+
+
+@st.composite
+def goals(draw):
+    msg = PoseStamped()
+    msg.header.frame_id = draw(st.sampled_from(['world', '', 'map', 'World', 'base_link']))
+    p, o = msg.pose.position, msg.pose.orientation
+    if draw(st.booleans()):  # mostly sane: reachable-ish, unit-ish quaternion
+        p.x, p.y = draw(st.floats(-3, 3)), draw(st.floats(-3, 3))
+        p.z = draw(st.floats(-0.5, 1.0))
+        quat = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
+        quat = quat / max(np.linalg.norm(quat), 1e-3) * draw(st.floats(0.9, 1.1))
+        o.w, o.x, o.y, o.z = (float(v) for v in quat)
+    else:
+        p.x, p.y, p.z = (draw(st.one_of(any_float, big_float)) for _ in range(3))
+        o.w, o.x, o.y, o.z = (draw(st.one_of(any_float, big_float)) for _ in range(4))
+    set_stamp(msg.header.stamp, draw(stamps))
+    return msg
+
+
+# ------------------------------------------------------------------ the pure validators
+@settings(max_examples=300, **SETTINGS)
+@given(joint_states())
+def test_reader_returns_clean_arrays_or_raises_value_error(msg):
+    try:
+        t, q, qd = JointStateReader(JOINT_NAMES).read(msg)
+    except ValueError as exc:
+        assert str(exc) and getattr(exc, 'kind', None)
+        return
+    assert q.shape == qd.shape == (8,) and np.isfinite(q).all() and np.isfinite(qd).all()
+    assert math.isfinite(t)
+
+
+@settings(max_examples=300, **SETTINGS)
+@given(goals())
+def test_goal_is_finite_unit_or_raises_value_error(msg):
+    try:
+        p, quat = goal_from_msg(msg)
+    except ValueError as exc:
+        assert str(exc) and getattr(exc, 'kind', None)
+        return
+    assert msg.header.frame_id in ('', 'world')
+    assert np.isfinite(p).all() and np.linalg.norm(quat) == pytest.approx(1.0, abs=1e-12)
+    o = msg.pose.orientation
+    assert abs(math.sqrt(o.w**2 + o.x**2 + o.y**2 + o.z**2) - 1) <= QUATERNION_NORM_TOLERANCE
+
+
+@settings(max_examples=300, **SETTINGS)
+@given(st.lists(st.one_of(any_float, big_float, st.floats(-250.0, 250.0)), max_size=12))
+def test_command_is_clamped_or_rejected_whole(data):
+    try:
+        tau, clamped = command_from_msg(Float64MultiArray(data=data), LIMIT)
+    except ValueError as exc:
+        a = np.asarray(data, dtype=float)
+        assert a.shape != (9,) or not np.isfinite(a).all() or (np.abs(a) > CEILING).any()
+        assert getattr(exc, 'kind', None)
+        return
+    a = np.asarray(data)
+    assert len(data) == 9 and np.isfinite(tau).all() and np.abs(tau).max() <= LIMIT
+    np.testing.assert_array_equal(clamped, np.abs(a) > LIMIT)
+    np.testing.assert_array_equal(tau[~clamped], a[~clamped])
+
+
+# ------------------------------------------------------------------ the controller node
+NODE = {}
+
+
+def controller_node():
+    """One node per test session (model loading is the slow part); reset between examples."""
+    if 'ctl' not in NODE:
+        NODE['ctl'], NODE['fake'] = make_controller_node()
+    ctl, fake = NODE['ctl'], NODE['fake']
+    ctl.controller.hold()
+    ctl.last_t = ctl.clock_t = ctl.last_wall = ctl.pending_goal = None
+    for pub in fake.pubs.values():
+        pub.data.clear()
+    fake.logger.lines.clear()
+    return ctl, fake
+
+
+@st.composite
+def event_streams(draw):
+    """A stream of /joint_states, /goal_pose and /clock messages as callbacks get them."""
+    t, events = 1.0, []
+    for _ in range(draw(st.integers(1, 25))):
+        kind = draw(st.sampled_from(['state', 'state', 'state', 'goal', 'clock']))
+        if kind == 'state':
+            events.append(('state', draw(joint_states(t))))
+            t += 0.002
+        elif kind == 'goal':
+            events.append(('goal', draw(goals())))
+        else:
+            msg = Clock()
+            if draw(st.booleans()):
+                ns = int(round((t + draw(st.sampled_from([0.0, 0.002, 0.03, -1.0]))) * 1e9))
+                msg.clock.sec, msg.clock.nanosec = divmod(max(ns, 0), 1_000_000_000)
+            else:
+                set_stamp(msg.clock, draw(stamps))
+            events.append(('clock', msg))
+    return events
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(event_streams())
+def test_controller_callbacks_never_raise_never_publish_bad_torque(events):
+    """...and the node recovers: sane states after the stream are answered again."""
+    from test_robustness import joint_state
+    ctl, fake = controller_node()
+    callbacks = {'state': ctl.on_state, 'goal': ctl.on_goal, 'clock': ctl.on_clock}
+    states = 0
+    for kind, msg in events:
+        callbacks[kind](msg)                       # an exception here fails the property
+        states += kind == 'state'
+    published = fake.pubs['/effort_controller/commands'].data
+    assert len(published) <= states
+    for tau in published:
+        assert tau.shape == (9,) and np.isfinite(tau).all() and np.abs(tau).max() <= CEILING
+    t = max(ctl.last_t or 0.0, ctl.clock_t or 0.0, 0.0) + 0.002
+    q0 = cases.start(1)[0]
+    answered = []
+    for k in range(5):
+        n = len(published)
+        ctl.on_state(joint_state(t + 0.002 * k, q0))
+        answered.append(len(published) > n)
+    assert all(answered[2:]), (answered, fake.logger.text()[-600:])
+    assert np.isfinite(published[-1]).all() and np.abs(published[-1]).max() <= CEILING
+
+
+# ------------------------------------------------------------------ parameter files
+yaml_values = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), any_float,
+              st.text(max_size=8)),
+    lambda inner: st.one_of(st.lists(inner, max_size=7),
+                            st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+    max_leaves=12)
+
+
+@settings(max_examples=200, **SETTINGS)
+@given(st.dictionaries(st.sampled_from(['controller', 'gains', 't_s', 'model_scale', 'topics',
+                                        'joint_names', 'actuator_names', 'k1']),
+                       yaml_values, max_size=4),
+       st.dictionaries(st.sampled_from(['k_fr', 'k1', 'k2', 'kp_limit', 'buffer_fraction',
+                                        'tbg_degree', 'posture_reference', 'name']),
+                       yaml_values, max_size=4))
+def test_bad_parameter_files_raise_value_error_only(tmp_path_factory, controller, gains):
+    """Whatever the YAML holds, load_settings returns valid Settings or raises ValueError
+    (which `ptc controller` turns into 'refusing to start', exit 2)."""
+    d = tmp_path_factory.mktemp('params')
+    base = yaml.safe_load(open(params.paths.config_path('controller.yaml')))
+    g = d / 'gains_fuzz.yaml'
+    g.write_text(yaml.safe_dump(gains))
+    data = {**base, 'gains': str(g), **controller}
+    (d / 'controller.yaml').write_text(yaml.safe_dump(data))
+    try:
+        s = params.load_settings(params_file=d / 'controller.yaml')
+    except ValueError as exc:
+        assert str(exc)
+        return
+    assert s.gains.t_s > 0 and all(k >= 0 for k in s.gains.k1 + s.gains.k2 + s.gains.k_fr)
+    assert s.joint_names == JOINT_NAMES and s.model_scale > 0
