@@ -65,16 +65,3 @@ class Throttle:
             self.logger.warning(text)
 
 
-def add_loop_arguments(ap, messages_help):
-    """The options both nodes share: timing statistics, loop, message path, scheduling."""
-    ap.add_argument('--stats', default=None, metavar='FILE',
-                    help='write wall-clock timing statistics (JSON, see TickStats) at exit')
-    ap.add_argument('--executor', choices=('waitset', 'rclpy'), default='waitset',
-                    help="waitset = ptc_controller.node.controller_node.WaitLoop (default); rclpy = rclpy's "
-                         'SingleThreadedExecutor.spin_once (slower; for comparison)')
-    ap.add_argument('--messages', choices=('cdr', 'rclpy'), default='cdr', help=messages_help)
-    ap.add_argument('--rt-priority', type=int, default=0, metavar='N',
-                    help='run under SCHED_FIFO priority N (1-99; needs CAP_SYS_NICE; '
-                         'default 0 = the normal scheduler), see README "Performance"')
-    ap.add_argument('--cpu', type=int, default=None, metavar='N',
-                    help='pin the node (and its DDS threads) to CPU N (default: any)')

@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-from ptc_msgs_py.rosnode import StopFlag, Throttle, add_loop_arguments, ros_context
+from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
+from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 
 MARKER_PERIOD = 0.04      # s of sim time: 25 Hz 3-D view
 STATUS_PERIOD = 0.1       # s of sim time
@@ -429,7 +430,6 @@ def main(argv=None) -> int:
                   disturbance=disturbance)
     q0, _, _ = cases.start(args.case)
     world.reset(q0)
-    from ptc_controller.node.controller_node import WaitLoop, apply_scheduling, settle_before_loop
     rt_note = apply_scheduling(args)
     with ros_context('ptc_sim') as node:
         sim = SimNode(node, world, args, fast_io=args.messages == 'cdr')

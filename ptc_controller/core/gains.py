@@ -12,7 +12,7 @@ Every problem is a ValueError naming the field (negative gain, t_s <= 0, wrong j
 unknown key, ...), so nodes can refuse to start with a clear message.
 """
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import yaml
@@ -21,7 +21,6 @@ from ptc_controller.core import paths
 
 CONTROLLER_KINDS = ('stc', 'pd')
 TASK_DIM = 6  # pose task coordinates x, y, z, qx, qy, qz
-TOPIC_KEYS = ('joint_states', 'commands', 'goal')
 PER_COORDINATE = ('k_fr', 'k1', 'k2', 'pd_kp', 'pd_kd')
 META_KEYS = ('name', 'provenance', 'derivation')
 
@@ -117,7 +116,7 @@ def _gain_vector(name, value):
 
 
 # ------------------------------------------------------------------------------ files
-def _read_yaml(path):
+def read_yaml(path):
     path = Path(path)
     if not path.is_file():
         raise ValueError(f'parameter file not found: {path}')
@@ -153,7 +152,7 @@ class GainSet:
 def load_gain_set(name, t_s=None, params_file=None):
     """Read one gain set; t_s from the argument, else controller.yaml, else Gains' default."""
     path = gains_path(name)
-    data = _read_yaml(path)
+    data = read_yaml(path)
     known = {f.name for f in fields(Gains)} - {'t_s'}
     unknown = sorted(set(data) - known - set(META_KEYS))
     if unknown:
@@ -174,71 +173,11 @@ def load_gains(name, t_s=None, params_file=None) -> Gains:
     return load_gain_set(name, t_s, params_file).gains
 
 
-def _controller_yaml(params_file=None):
-    path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
-    return _read_yaml(path)
-
-
-@dataclass(frozen=True)
-class Settings:
-    controller: str
-    gains_name: str
-    gains: Gains
-    model_scale: float
-    topics: dict
-    joint_names: tuple
-    actuator_names: tuple
-    gains_path: Path = None
-    gains_provenance: object = None
-    params_path: Path = None
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def t_s(self):
-        return self.gains.t_s
-
-
-def _check_names(key, value, expected):
-    if not isinstance(value, (list, tuple)) or tuple(value) != tuple(expected):
-        raise ValueError(f'controller.yaml: {key} must be exactly {list(expected)} '
-                         f'(this order), got {value!r}')
-    return tuple(value)
-
-
-def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None):
-    """controller.yaml merged with command-line overrides (None = keep the file's value)."""
-    from ptc_controller.core.actuation import ACTUATOR_NAMES
-    from ptc_controller.core.model import JOINT_NAMES
-    path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
-    data = _read_yaml(path)
-    allowed = {'controller', 'gains', 't_s', 'model_scale', 'topics', 'joint_names',
-               'actuator_names'}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ValueError(f'{path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
-    kind = controller if controller is not None else data.get('controller', 'stc')
-    if kind not in CONTROLLER_KINDS:
-        raise ValueError(f'controller must be one of {CONTROLLER_KINDS}, got {kind!r}')
-    scale = model_scale if model_scale is not None else data.get('model_scale', 1.0)
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (
-            math.isfinite(scale) and scale > 0.0):
-        raise ValueError(f'model_scale must be a finite number > 0, got {scale!r}')
-    t_s = t_s if t_s is not None else data.get('t_s', Gains.t_s)
-    gains_name = gains if gains is not None else data.get('gains', 'paper')
-    gain_set = load_gain_set(gains_name, t_s=t_s, params_file=path)
-    topics = data.get('topics', {})
-    if not isinstance(topics, dict) or sorted(topics) != sorted(TOPIC_KEYS):
-        raise ValueError(f'{path}: topics must give exactly {list(TOPIC_KEYS)}, got {topics!r}')
-    for key, name in topics.items():
-        if not isinstance(name, str) or not name.startswith('/'):
-            raise ValueError(f'{path}: topics.{key} must be an absolute topic name, got {name!r}')
-    joints = _check_names('joint_names', data.get('joint_names', list(JOINT_NAMES)), JOINT_NAMES)
-    acts = _check_names('actuator_names', data.get('actuator_names', list(ACTUATOR_NAMES)),
-                        ACTUATOR_NAMES)
-    return Settings(kind, str(gains_name), gain_set.gains, float(scale), dict(topics), joints,
-                    acts, gain_set.path, gain_set.provenance, path)
-
-
 def with_gains(gains: Gains, **changes) -> Gains:
     """A copy of ``gains`` with some fields changed (validated again)."""
     return replace(gains, **changes)
+
+
+def _controller_yaml(params_file=None):
+    path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
+    return read_yaml(path)

@@ -24,7 +24,10 @@ import time
 
 import numpy as np
 
-from ptc_msgs_py.rosnode import StopFlag, Throttle, add_loop_arguments, ros_context
+from ptc_controller.node.diagnostics import Diagnostics
+from ptc_controller.node.settings import load_settings
+from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
+from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 from ptc_msgs_py.conversions import InvalidMessage
 
 STALE_STATE = 0.02  # s of sim time on /clock without a valid state -> stale
@@ -92,241 +95,6 @@ class TickStats:
         out.update(extra or {})
         with open(self.path, 'w') as fh:
             json.dump(out, fh)
-
-
-def pin_cpu(cpu):
-    """Pin this thread and the threads it starts later to CPU ``cpu`` (None: any); a
-    line for the log. Sim and controller on one CPU alternate in lockstep without
-    cross-CPU wake-ups and share that CPU's caches."""
-    if cpu is None:
-        return None
-    import os
-    try:
-        os.sched_setaffinity(0, {int(cpu)})
-    except (AttributeError, OSError, ValueError) as exc:
-        return f'--cpu {cpu}: not applied ({exc})'
-    return f'pinned to CPU {cpu}'
-
-
-
-def apply_scheduling(args):
-    """``--rt-priority`` and ``--cpu`` of either node; returns a note to log (or '')."""
-    return '; '.join(filter(None, (set_rt_priority(args.rt_priority), pin_cpu(args.cpu))))
-
-
-def settle_before_loop(logger, rt_note):
-    """Log the scheduling note, then freeze the start-up objects out of the collector's
-    generations so the control loop sees no long GC pauses."""
-    if rt_note:
-        logger.info(rt_note)
-    import gc
-    gc.collect()
-    gc.freeze()
-
-def set_rt_priority(priority):
-    """SCHED_FIFO at ``priority`` for the calling thread and every thread it starts later
-    (0: leave the scheduler alone); returns a line for the log, or None.
-
-    Call it before rclpy is initialised: the DDS threads that receive and deliver the
-    messages then inherit the priority (a FIFO main thread alone leaves the transport
-    waiting behind other processes). Why: on a loaded machine a woken node waits for a CPU
-    behind other processes (ms), which is what limits the state->command latency and the
-    lockstep round trip (README "Performance"). The nodes block in their wait between
-    ticks, so a FIFO priority costs no CPU; the kernel's RT throttling (95 % by default)
-    still leaves time to the rest of the machine."""
-    if not priority:
-        return None
-    import os
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
-    except (AttributeError, OSError, ValueError) as exc:
-        return f'--rt-priority {priority}: not applied ({exc}); normal scheduling'
-    return f'SCHED_FIFO priority {priority} (main thread and the DDS threads)'
-
-
-
-class WaitLoop:
-    """A lean stand-in for ``SingleThreadedExecutor.spin_once`` on the 500 Hz paths.
-
-    rclpy's ``spin_once`` rebuilds its wait set, creates a timeout timer and walks every
-    entity of the node on each call, and runs a single callback per call (measured by
-    ``ptc bench perf``: the largest per-tick cost of the lockstep loop). This keeps one
-    wait set on the node's subscriptions and, per wake-up, runs every ready one: first
-    ``priority`` topics, with ``latest`` ones drained to their newest message (a controller
-    answers the newest state, not a backlog), then the others. ``deferred`` topics never
-    wake the loop; their queues are drained after each wake-up or timeout (the controller's
-    /clock feeds: on_clock and the node's sim-time source). Everything else of the node
-    (parameter services, timers, QoS events) is served by the ordinary ``executor`` on
-    every timeout and at least every ``service_period`` wall seconds.
-    """
-
-    def __init__(self, node, executor, priority=(), latest=(), deferred=(),
-                 service_period=0.1):
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-        self.node, self.executor = node, executor
-        subs = list(node.subscriptions)
-        rank = {name: i for i, name in enumerate(priority)}
-        subs.sort(key=lambda sub: rank.get(sub.topic_name, len(rank)))
-        entry = lambda sub: (sub.handle.pointer, sub.handle, sub.msg_type, sub.raw,  # noqa
-                             sub.callback, sub.topic_name in latest)
-        self._wake = [entry(sub) for sub in subs if sub.topic_name not in deferred]
-        self._deferred = [entry(sub) for sub in subs if sub.topic_name in deferred]
-        self._ws = _rclpy.WaitSet(len(self._wake), 0, 0, 0, 0, 0, node.context.handle)
-        self.service_period = float(service_period)
-        self._next_service = time.monotonic() + self.service_period
-        self.skipped = 0              # stale messages dropped by ``latest`` draining
-
-    def spin_once(self, timeout_sec):
-        """Wait up to ``timeout_sec`` for a message; run what is ready. Returns the count."""
-        ws = self._ws
-        ws.clear_entities()
-        for e in self._wake:
-            ws.add_subscription(e[1])
-        ws.wait(max(int(timeout_sec * 1e9), 0))
-        ready = ws.get_ready_entities('subscription')
-        n = 0
-        for ptr, handle, msg_type, raw, callback, latest in self._wake:
-            if ptr not in ready:
-                continue
-            got = handle.take_message(msg_type, raw)
-            if got is None:
-                continue
-            if latest:
-                while True:
-                    newer = handle.take_message(msg_type, raw)
-                    if newer is None:
-                        break
-                    got = newer
-                    self.skipped += 1
-            callback(got[0])
-            n += 1
-        for _, handle, msg_type, raw, callback, _ in self._deferred:
-            while True:
-                got = handle.take_message(msg_type, raw)
-                if got is None:
-                    break
-                callback(got[0])
-        now = time.monotonic()
-        if not n or now >= self._next_service:
-            self._next_service = now + self.service_period
-            self.executor.spin_once(timeout_sec=0)
-        return n
-
-
-class Diagnostics:
-    """Pre-allocated diagnostic messages, filled from a StepResult (see topics.py).
-
-    ``fast``: the messages are CDR templates (ptc_msgs_py.conversions.joint_state_cdr)
-    patched in place and published as bytes -- the same messages, without rclpy's message
-    conversion.
-    """
-
-    def __init__(self, node, joint_names, actuator_names, fast=False):
-        from geometry_msgs.msg import PoseStamped
-        from sensor_msgs.msg import JointState
-
-        from ptc_msgs_py import topics as T
-        self.T = T
-        vec = [T.TASK_ERROR, T.TASK_REFERENCE, T.SLIDING_SURFACE, T.TASK_INPUT,
-               T.JOINT_LIMITS, T.GENERALIZED_TORQUE, T.ACTUATOR_TORQUE, T.COMPUTE_TIME,
-               T.WINDOW]
-        self.pubs = {t.name: node.create_publisher(JointState, t.name, T.qos(t)) for t in vec}
-        self.pub_pose = node.create_publisher(PoseStamped, T.EE_POSE.name, T.qos(T.EE_POSE))
-        self.pose = PoseStamped()
-        arm = [j for j in joint_names if j.startswith('arm_')]
-        names = {
-            T.TASK_ERROR.name: T.COORDS, T.TASK_REFERENCE.name: T.COORDS,
-            T.SLIDING_SURFACE.name: T.COORDS, T.TASK_INPUT.name: T.COORDS,
-            T.JOINT_LIMITS.name: [f'{j}_{side}' for j in arm for side in ('lower', 'upper')],
-            T.GENERALIZED_TORQUE.name: joint_names, T.ACTUATOR_TORQUE.name: actuator_names,
-            T.COMPUTE_TIME.name: ['total', 'model', 'tasks', 'hierarchy', 'mapping'],
-            T.WINDOW.name: ['t_i', 't_f', 'progress', 'active'],
-        }
-        self.msgs = {}
-        for name, labels in names.items():
-            msg = JointState()
-            msg.name = list(labels)
-            self.msgs[name] = msg
-        self.fast = bool(fast)
-        if self.fast:
-            from ptc_msgs_py.conversions import joint_state_cdr, pose_stamped_cdr
-            sizes = {  # (position, velocity, effort) lengths, as fill() writes them
-                T.TASK_ERROR.name: (6, 6, 0), T.TASK_REFERENCE.name: (6, 6, 0),
-                T.SLIDING_SURFACE.name: (6, 6, 0), T.TASK_INPUT.name: (6, 0, 0),
-                T.JOINT_LIMITS.name: (len(names[T.JOINT_LIMITS.name]), 0, 0),
-                T.GENERALIZED_TORQUE.name: (0, 0, len(joint_names)),
-                T.ACTUATOR_TORQUE.name: (0, 0, len(actuator_names)),
-                T.COMPUTE_TIME.name: (5, 0, 0), T.WINDOW.name: (4, 0, 0)}
-            self.cdr = {name: joint_state_cdr(names[name], *sizes[name]) for name in names}
-            self.cdr_pose = pose_stamped_cdr('world')
-
-    def publish(self, t, r, t_s):
-        self.send(self.fill(t, r, t_s))
-
-    def send(self, filled):
-        for pub, msg in filled:
-            pub.publish(msg)
-
-    def _fill_cdr(self, t, r, t_s):
-        T, c, p = self.T, self.cdr, self.pubs
-        ns = int(round(t * 1e9))
-        out = []
-
-        def put(topic, position=None, velocity=None, effort=None):
-            msg = c[topic.name].stamp_ns(ns)
-            if position is not None:
-                msg.position[:] = position
-            if velocity is not None:
-                msg.velocity[:] = velocity
-            if effort is not None:
-                msg.effort[:] = effort
-            out.append((p[topic.name], msg.payload()))
-        put(T.TASK_ERROR, r.task_error, r.task_error_rate)
-        put(T.TASK_REFERENCE, r.reference, r.reference_rate)
-        put(T.SLIDING_SURFACE, r.sliding_surface, r.integrator)
-        put(T.TASK_INPUT, r.task_input)
-        put(T.JOINT_LIMITS, r.limit_activation)
-        put(T.GENERALIZED_TORQUE, effort=r.generalized_torque)
-        put(T.ACTUATOR_TORQUE, effort=r.actuator_torque)
-        tm = r.timings
-        put(T.COMPUTE_TIME, (tm.get('total', 0.0), tm.get('model', 0.0), tm.get('tasks', 0.0),
-                             tm.get('hierarchy', 0.0), tm.get('mapping', 0.0)))
-        t_i = r.t_i if r.t_i is not None else float('nan')
-        t_f = r.t_f if r.t_f is not None else float('nan')
-        progress = min(max((t - t_i) / t_s, 0.0), 1.0) if r.t_i is not None else 0.0
-        put(T.WINDOW, (t_i, t_f, progress, float(r.window_active)))
-        pose = self.cdr_pose.stamp_ns(ns)
-        pose.position[:] = r.ee_position
-        w, x, y, z = r.ee_quaternion
-        pose.orientation[:] = (x, y, z, w)
-        out.append((self.pub_pose, pose.payload()))
-        return out
-
-    def fill(self, t, r, t_s):
-        """Fill the messages from a StepResult; returns [(publisher, message), ...]."""
-        if self.fast:
-            return self._fill_cdr(t, r, t_s)
-        from ptc_msgs_py.conversions import fill_pose, named_vector
-        T, m, p = self.T, self.msgs, self.pubs
-        out = [
-            (T.TASK_ERROR, dict(position=r.task_error, velocity=r.task_error_rate)),
-            (T.TASK_REFERENCE, dict(position=r.reference, velocity=r.reference_rate)),
-            (T.SLIDING_SURFACE, dict(position=r.sliding_surface, velocity=r.integrator)),
-            (T.TASK_INPUT, dict(position=r.task_input)),
-            (T.JOINT_LIMITS, dict(position=r.limit_activation)),
-            (T.GENERALIZED_TORQUE, dict(effort=r.generalized_torque)),
-            (T.ACTUATOR_TORQUE, dict(effort=r.actuator_torque)),
-            (T.COMPUTE_TIME, dict(position=[r.timings.get(k, 0.0) for k in
-                                            ('total', 'model', 'tasks', 'hierarchy', 'mapping')])),
-        ]
-        t_i = r.t_i if r.t_i is not None else float('nan')
-        t_f = r.t_f if r.t_f is not None else float('nan')
-        progress = min(max((t - t_i) / t_s, 0.0), 1.0) if np.isfinite(t_i) else 0.0
-        out.append((T.WINDOW, dict(position=[t_i, t_f, progress, float(r.window_active)])))
-        filled = [(p[topic.name], named_vector(m[topic.name], t, **fields))
-                  for topic, fields in out]
-        filled.append((self.pub_pose, fill_pose(self.pose, t, r.ee_position, r.ee_quaternion)))
-        return filled
 
 
 class ControllerNode:
@@ -517,10 +285,9 @@ class ControllerNode:
 
 def build_controller(args):
     """Settings from YAML + command line -> (settings, PredefinedTimeController)."""
-    from ptc_controller.core import gains as params
     from ptc_controller.core.controller import PredefinedTimeController
     from ptc_controller.core.model import RobotModel
-    settings = params.load_settings(params_file=args.params, controller=args.controller,
+    settings = load_settings(params_file=args.params, controller=args.controller,
                                     gains=args.gains, model_scale=args.model_scale,
                                     t_s=args.t_s)
     model = RobotModel(inertia_scale=settings.model_scale)

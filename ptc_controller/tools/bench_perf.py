@@ -448,7 +448,7 @@ def bench_diagnostics(node, results, t_s, fast=True):
     ``fast``: the CDR templates (the node's default), else rclpy message objects."""
     from ptc_controller.core.actuation import ACTUATOR_NAMES
     from ptc_controller.core.model import JOINT_NAMES
-    from ptc_controller.node.controller_node import Diagnostics
+    from ptc_controller.node.diagnostics import Diagnostics
     diag = Diagnostics(node, list(JOINT_NAMES), list(ACTUATOR_NAMES), fast=fast)
     build, publish = [], []
     pc = time.perf_counter_ns

@@ -6,6 +6,7 @@ import pytest
 from ptc_controller.core import cases
 
 from ptc_controller.core import gains as params
+from ptc_controller.node import settings as node_settings
 from ptc_controller.core.controller import PredefinedTimeController, StepResult
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.gains import Gains
@@ -158,7 +159,7 @@ def test_gain_sets_load():
     assert 'Section 5' in paper.provenance
     derived = params.load_gain_set('derived')
     assert len(derived.gains.k2) == 6 and derived.derivation['margin'] > 1.0
-    s = params.load_settings(gains='paper', controller='pd', model_scale=0.8, t_s=3.0)
+    s = node_settings.load_settings(gains='paper', controller='pd', model_scale=0.8, t_s=3.0)
     assert (s.controller, s.model_scale, s.gains.t_s, s.gains_name) == ('pd', 0.8, 3.0, 'paper')
     assert s.topics == {'joint_states': '/joint_states', 'commands': '/effort_controller/commands',
                         'goal': '/goal_pose'}
@@ -186,13 +187,13 @@ def test_settings_validation(tmp_path):
     base = params.paths.config_path('controller.yaml').read_text()
     bad_joints = base.replace('arm_joint_5]', 'arm_joint_6]', 1)
     with pytest.raises(ValueError, match='joint_names'):
-        params.load_settings(params_file=write(tmp_path, 'c1.yaml', bad_joints))
+        node_settings.load_settings(params_file=write(tmp_path, 'c1.yaml', bad_joints))
     with pytest.raises(ValueError, match='controller'):
-        params.load_settings(controller='lqr')
+        node_settings.load_settings(controller='lqr')
     with pytest.raises(ValueError, match='model_scale'):
-        params.load_settings(model_scale=-0.8)
+        node_settings.load_settings(model_scale=-0.8)
     with pytest.raises(ValueError, match='unknown key'):
-        params.load_settings(params_file=write(tmp_path, 'c2.yaml', base + 'gain: 3\n'))
+        node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + 'gain: 3\n'))
     g = write(tmp_path, 'gains_x.yaml', 'name: x\nk2: -6\n')
     with pytest.raises(ValueError, match='k2'):
         params.load_gains(str(g))

@@ -22,6 +22,7 @@ from test_robustness import CEILING, LIMIT, make_controller_node
 from ptc_controller.core import cases
 
 from ptc_controller.core import gains as params
+from ptc_controller.node import settings as node_settings
 from ptc_controller.core.model import JOINT_NAMES
 from ptc_msgs_py.conversions import (QUATERNION_NORM_TOLERANCE, JointStateReader,
                                      command_from_msg, goal_from_msg)
@@ -224,7 +225,7 @@ def test_bad_parameter_files_raise_value_error_only(tmp_path_factory, controller
     data = {**base, 'gains': str(g), **controller}
     (d / 'controller.yaml').write_text(yaml.safe_dump(data))
     try:
-        s = params.load_settings(params_file=d / 'controller.yaml')
+        s = node_settings.load_settings(params_file=d / 'controller.yaml')
     except ValueError as exc:
         assert str(exc)
         return

@@ -19,6 +19,7 @@ from ptc_controller.core import cases
 from ptc_controller.node import controller_node as ctl_node
 
 from ptc_controller.core import gains as params
+from ptc_controller.node import settings as node_settings
 from ptc_controller.core.controller import MAX_GOAL_DISTANCE, PredefinedTimeController
 from ptc_controller.core.model import JOINT_NAMES, RobotModel
 from ptc_msgs_py.conversions import fill_pose, named_vector, sec_to_stamp
@@ -85,7 +86,7 @@ class FakeNode:
 
 
 def make_controller_node(gains='paper', model_scale=1.0, kind='stc'):
-    settings = params.load_settings(controller=kind, gains=gains, model_scale=model_scale)
+    settings = node_settings.load_settings(controller=kind, gains=gains, model_scale=model_scale)
     controller = PredefinedTimeController(RobotModel(inertia_scale=model_scale),
                                           settings.gains, kind=kind)
     fake = FakeNode()
