@@ -25,7 +25,10 @@ $(DEPS_STAMP): setup.py | $(VPY)
 	touch $@
 
 # The package itself, reinstalled whenever a source or data file changes.
+# build/ is removed first: setuptools reuses build/lib, so a module moved or deleted in the
+# source tree would otherwise still be packaged and installed.
 $(PKG_STAMP): $(DEPS_STAMP) $(SOURCES)
+	rm -rf build
 	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --force-reinstall .
 	touch $@
 

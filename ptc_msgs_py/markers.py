@@ -19,11 +19,12 @@ Needs only the rclpy message classes (visualization_msgs, geometry_msgs, std_msg
 from __future__ import annotations
 
 import collections
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ptc_controller.core.rotations import as_matrix, matrix_from_rpy, quaternion_from_matrix
 
 FRAME = 'world'
 DEFAULT_COLOR = (0.6, 0.6, 0.6, 1.0)
@@ -38,53 +39,6 @@ AXIS_WIDTH = 0.008          # m
 
 
 # -- geometry helpers -------------------------------------------------------------------------
-
-def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF rpy (fixed axes x, y, z): R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
-                              math.sin(pitch), math.cos(yaw), math.sin(yaw))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-def quat_matrix(q) -> np.ndarray:
-    """(w, x, y, z) -> 3x3 rotation matrix (normalising)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def matrix_quat(R) -> tuple[float, float, float, float]:
-    """3x3 rotation matrix -> unit quaternion (w, x, y, z), w >= 0 (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    t = R[0, 0] + R[1, 1] + R[2, 2]
-    if t > 0:
-        s = 2.0 * math.sqrt(1.0 + t)
-        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)
-    n = math.sqrt(sum(c * c for c in q))
-    sign = -1.0 if q[0] < 0 else 1.0
-    return tuple(sign * c / n for c in q)
-
-
-def as_matrix(rotation) -> np.ndarray:
-    """A 3x3 matrix or a (w, x, y, z) quaternion -> 3x3 matrix."""
-    r = np.asarray(rotation, dtype=float)
-    if r.shape == (3, 3):
-        return r
-    if r.shape == (4,):
-        return quat_matrix(r)
-    raise ValueError(f'rotation must be 3x3 or a (w, x, y, z) quaternion, got shape {r.shape}')
 
 
 # -- URDF visuals ----------------------------------------------------------------------------
@@ -152,7 +106,7 @@ def parse_visuals(urdf_text: str) -> list[Visual]:
             rpy = _floats(origin.get('rpy') if origin is not None else None, 3, (0, 0, 0))
             color = _material_color(visual.find('material'), named) or DEFAULT_COLOR
             visuals.append(Visual(link.get('name'), shape.tag, scale, np.array(xyz),
-                                  rpy_matrix(*rpy), color, mesh))
+                                  matrix_from_rpy(*rpy), color, mesh))
     return visuals
 
 
@@ -166,7 +120,7 @@ def _stamp(t: float, header, frame: str):
 
 def _set_pose(pose, p, R):
     pose.position.x, pose.position.y, pose.position.z = (float(v) for v in p)
-    w, x, y, z = matrix_quat(R)
+    w, x, y, z = quaternion_from_matrix(R)
     o = pose.orientation
     o.w, o.x, o.y, o.z = w, x, y, z
 

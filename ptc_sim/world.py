@@ -41,9 +41,10 @@ import numpy as np
 import pybullet as p
 
 from ptc_controller.core import actuation
+from ptc_controller.core import robot
 
 from ptc_controller.core import paths
-from ptc_controller.core.model import EE_FRAME, JOINT_NAMES
+from ptc_controller.core.robot import EE_FRAME, JOINT_NAMES
 
 GRAVITY = -9.81
 # brake damping D [N s/m, N m s/rad] per generalized coordinate: -D qd, then clamped
@@ -91,7 +92,7 @@ class World:
     """
 
     joint_names = JOINT_NAMES
-    actuator_names = actuation.ACTUATOR_NAMES
+    actuator_names = robot.ACTUATOR_NAMES
 
     def __init__(self, urdf_path=None, dt: float = 0.002, gui: bool = False,
                  torque_limit=20.0, disturbance=None):

@@ -25,11 +25,9 @@ import math
 
 import numpy as np
 
+
 WHEEL_RADIUS = 0.0475
 L = 0.385  # lx + ly [m]
-WHEEL_NAMES = ('wheel_fl', 'wheel_fr', 'wheel_bl', 'wheel_br')
-ARM_JOINT_NAMES = tuple(f'arm_joint_{i}' for i in range(1, 6))
-ACTUATOR_NAMES = WHEEL_NAMES + ARM_JOINT_NAMES
 
 # H (4x3), rows FL, FR, BL, BR; columns (vx, vy, omega)  (facts 1b)
 H = np.array([[1.0, -1.0, -L],

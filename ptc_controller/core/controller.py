@@ -209,8 +209,8 @@ class PredefinedTimeController:
             self.has_goal = False    # the next step takes its own pose as the goal
         else:
             p, R = self.model.ee_pose(np.asarray(q, float))
-            from ptc_controller.core.tasks.pose import quaternion_from_rotation
-            self.pose.set_goal(p, quaternion_from_rotation(R))
+            from ptc_controller.core.rotations import quaternion_from_matrix
+            self.pose.set_goal(p, quaternion_from_matrix(R))
             self.has_goal = True
             if self.posture is not None:
                 self.posture.capture(np.asarray(q, float))
@@ -237,8 +237,8 @@ class PredefinedTimeController:
         c1 = time.perf_counter()
 
         if not self.has_goal:  # first step: hold the start pose (no window)
-            from ptc_controller.core.tasks.pose import quaternion_from_rotation
-            self.pose.set_goal(terms.ee_position, quaternion_from_rotation(terms.ee_rotation))
+            from ptc_controller.core.rotations import quaternion_from_matrix
+            self.pose.set_goal(terms.ee_position, quaternion_from_matrix(terms.ee_rotation))
             self.has_goal = True
             if self.posture is not None:
                 self.posture.capture(q)

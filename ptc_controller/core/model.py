@@ -13,12 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from ptc_controller.core import paths
-
-JOINT_NAMES = ('base_x', 'base_y', 'base_yaw', 'arm_joint_1', 'arm_joint_2', 'arm_joint_3',
-               'arm_joint_4', 'arm_joint_5')
-BASE_JOINT_NAMES = JOINT_NAMES[:3]
-ARM_JOINT_NAMES = JOINT_NAMES[3:]
-EE_FRAME = 'end_effector'
+from ptc_controller.core.robot import EE_FRAME, JOINT_NAMES
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -139,18 +134,3 @@ class RobotModel:
         return placement.translation.copy(), placement.rotation.copy()
 
 
-def quaternion_wxyz(rot) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), scalar first, of a rotation matrix, with w >= 0."""
-    xyzw = pin.Quaternion(np.asarray(rot, dtype=float)).coeffs()
-    quat = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
-    quat /= np.linalg.norm(quat)
-    return -quat if quat[0] < 0 else quat
-
-
-def rotation_from_quaternion(wxyz) -> np.ndarray:
-    """Rotation matrix of a (not necessarily normalized) scalar-first quaternion."""
-    w, x, y, z = np.asarray(wxyz, dtype=float) / np.linalg.norm(wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

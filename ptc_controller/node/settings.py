@@ -5,9 +5,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ptc_controller.core import paths
-from ptc_controller.core.actuation import ACTUATOR_NAMES
+from ptc_controller.core.robot import ACTUATOR_NAMES
 from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, read_yaml, load_gain_set
-from ptc_controller.core.model import JOINT_NAMES
+from ptc_controller.core.robot import JOINT_NAMES
 
 TOPIC_KEYS = ('joint_states', 'commands', 'goal')
 

@@ -446,8 +446,8 @@ def bench_controller_cold(trajs, ticks=3000, with_tsid=True, sweep_mb=32):
 def bench_diagnostics(node, results, t_s, fast=True):
     """Fill (build) and send (publish, no subscriber) the node's diagnostics per StepResult;
     ``fast``: the CDR templates (the node's default), else rclpy message objects."""
-    from ptc_controller.core.actuation import ACTUATOR_NAMES
-    from ptc_controller.core.model import JOINT_NAMES
+    from ptc_controller.core.robot import ACTUATOR_NAMES
+    from ptc_controller.core.robot import JOINT_NAMES
     from ptc_controller.node.diagnostics import Diagnostics
     diag = Diagnostics(node, list(JOINT_NAMES), list(ACTUATOR_NAMES), fast=fast)
     build, publish = [], []
@@ -629,10 +629,10 @@ def run_realtime(out_dir, duration=60.0, case=1, goal_period=10.0, name='realtim
     """sim --realtime + controller + recorder for ``duration`` wall seconds; the figures."""
     from ptc_controller.core import cases
     from ptc_controller.core.model import RobotModel
-    from ptc_controller.core.tasks.pose import quaternion_from_rotation
+    from ptc_controller.core.rotations import quaternion_from_matrix
     goal_p, goal_q = cases.goal()
     p0, R0 = RobotModel().ee_pose(np.asarray(cases.start(case)[0], float))
-    goals = [(goal_p, goal_q), (p0, np.array(quaternion_from_rotation(R0)))]
+    goals = [(goal_p, goal_q), (p0, np.array(quaternion_from_matrix(R0)))]
     stack = Stack(out_dir, name, 'realtime', case, recorder, sim_extra, ctl_extra, progress)
     codes = {}
     try:

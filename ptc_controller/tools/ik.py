@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ptc_controller.core.model import RobotModel, quaternion_wxyz, rotation_from_quaternion
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.rotations import matrix_from_quaternion, quaternion_from_matrix
 
 BUFFER_FRACTION = 0.10     # paper section 5.1: buffer = 10 % of the joint range
 
@@ -116,9 +117,9 @@ def solve(model: RobotModel, p_d, r_d, q0, objective=None, fixed=(), iters=400,
 
 
 def evaluate(model: RobotModel, q, p_d, quat_d, objective=None) -> IKResult:
-    r_d = rotation_from_quaternion(quat_d)
+    r_d = matrix_from_quaternion(quat_d)
     p, r = model.ee_pose(q)
-    quat = quaternion_wxyz(r)
+    quat = quaternion_from_matrix(r)
     qd = np.asarray(quat_d, float) / np.linalg.norm(quat_d)
     return IKResult(q=q.copy(), position_residual=float(np.linalg.norm(p_d - p)),
                     rotation_residual=float(np.linalg.norm(pin.log3(r_d @ r.T))),
@@ -150,7 +151,7 @@ def solve_case(model: RobotModel, p_d, quat_d, base_xy=None, base_weight=0.0, n_
     """Best IK solution over deterministic seeds: among the converged ones, the least buffer
     intrusion, then the lowest secondary cost."""
     p_d = np.asarray(p_d, float)
-    r_d = rotation_from_quaternion(quat_d)
+    r_d = matrix_from_quaternion(quat_d)
     objective = Objective(model, base_xy, base_weight)
     rng = np.random.default_rng(seed)
     best = None

@@ -163,7 +163,7 @@ def goal_metrics(topics, model, t_i, t_f):
     which is relative to the controller's current goal (after a safety stop it holds a new
     pose, and its error is zero by definition). Keys goal_e_p_tf_m, goal_e_Q_tf,
     goal_e_p_max_after_m, goal_e_Q_max_after, goal_settle_time_s."""
-    from ptc_controller.core.tasks.pose import quaternion_from_rotation, relative_quaternion
+    from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
     goals = topics.get('/goal_pose', [])
     t, q = vector_series(topics.get('/joint_states', []), 'position')
     if not goals or not len(t) or not (math.isfinite(t_f) and math.isfinite(t_i)):
@@ -177,7 +177,7 @@ def goal_metrics(topics, model, t_i, t_f):
     for k in range(len(t)):
         p, R = model.ee_pose(q[k, :8])
         e_p[k] = np.linalg.norm(p - goal_p)
-        _, ex, ey, ez = relative_quaternion(quaternion_from_rotation(R), tuple(goal_q))
+        _, ex, ey, ez = relative_quaternion(quaternion_from_matrix(R), tuple(goal_q))
         e_q[k] = math.sqrt(ex * ex + ey * ey + ez * ez)
     at = int(np.searchsorted(t, t_f - 1e-9))
     after = (t >= t_f - 1e-9) & (t <= t_f + AFTER_WINDOW_S + 1e-9)

@@ -59,10 +59,10 @@ def true_model():
 
 def pose_error(q, goal_p, goal_q, model=None):
     """(|e_p| [m], |e_Q|) of configuration q against the goal (true model's FK)."""
-    from ptc_controller.core.tasks.pose import quaternion_from_rotation, relative_quaternion
+    from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
     model = model or true_model()
     p, R = model.ee_pose(q)
-    _, ex, ey, ez = relative_quaternion(quaternion_from_rotation(R), tuple(goal_q))
+    _, ex, ey, ez = relative_quaternion(quaternion_from_matrix(R), tuple(goal_q))
     return float(np.linalg.norm(p - goal_p)), math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
@@ -237,7 +237,7 @@ def sample_configuration(rng, base_range=0.5, buffer_fraction=0.1):
 
 def make_problems(n, seed=0, base_range=0.5):
     """n seeded (start q, goal configuration, goal pose) problems."""
-    from ptc_controller.core.tasks.pose import quaternion_from_rotation
+    from ptc_controller.core.rotations import quaternion_from_matrix
     rng = np.random.default_rng(seed)
     model = true_model()
     problems = []
@@ -245,7 +245,7 @@ def make_problems(n, seed=0, base_range=0.5):
         q0 = sample_configuration(rng, base_range)
         qg = sample_configuration(rng, base_range)
         p, R = model.ee_pose(qg)
-        Q = np.array(quaternion_from_rotation(R))
+        Q = np.array(quaternion_from_matrix(R))
         Q = Q if Q[0] >= 0 else -Q
         problems.append({'index': i, 'q0': q0.tolist(), 'q_goal': qg.tolist(),
                          'goal_p': p.tolist(), 'goal_q': Q.tolist()})

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from ptc_controller.core import actuation as act
+from ptc_controller.core import robot
 
 R = act.WHEEL_RADIUS
 L = act.L
@@ -13,7 +14,7 @@ L = act.L
 def test_constants_and_names():
     assert R == 0.0475
     assert L == pytest.approx(0.385)
-    assert act.ACTUATOR_NAMES == ('wheel_fl', 'wheel_fr', 'wheel_bl', 'wheel_br',
+    assert robot.ACTUATOR_NAMES == ('wheel_fl', 'wheel_fr', 'wheel_bl', 'wheel_br',
                                   'arm_joint_1', 'arm_joint_2', 'arm_joint_3',
                                   'arm_joint_4', 'arm_joint_5')
 

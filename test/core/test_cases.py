@@ -5,7 +5,8 @@ import pytest
 from ptc_controller.core import cases
 
 from ptc_controller.tools import ik
-from ptc_controller.core.model import RobotModel, quaternion_wxyz
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.rotations import quaternion_from_matrix
 
 TABLE1_GOAL = ([1.0, 2.0, 0.3], [0.7071, 0.0, 0.7071, 0.0])
 
@@ -40,10 +41,10 @@ def test_start_reaches_its_pose(model, case):
     q, p, quat = cases.start(case)
     p_fk, r_fk = model.ee_pose(q)
     assert np.linalg.norm(p_fk - p) < 1e-3
-    assert quat_distance(quaternion_wxyz(r_fk), quat) < 1e-3
+    assert quat_distance(quaternion_from_matrix(r_fk), quat) < 1e-3
     # in fact to round-off
     assert np.linalg.norm(p_fk - p) < 1e-12
-    assert quat_distance(quaternion_wxyz(r_fk), quat) < 1e-9
+    assert quat_distance(quaternion_from_matrix(r_fk), quat) < 1e-9
 
 
 @pytest.mark.parametrize('case', [1, 2, 3])
@@ -86,7 +87,7 @@ def test_ik_reconverges_from_a_perturbed_start(model):
     """ik.solve brings a perturbed case-2 start back onto the pose (round-off residual)."""
     q, p, quat = cases.start(2)
     q0 = q + np.r_[0.05, -0.05, 0.1, 0.1, -0.1, 0.1, -0.1, 0.1]
-    sol = ik.solve(model, p, ik.rotation_from_quaternion(quat), q0, iters=100)
+    sol = ik.solve(model, p, ik.matrix_from_quaternion(quat), q0, iters=100)
     res = ik.evaluate(model, sol, p, quat)
     assert res.position_residual < 1e-10 and res.quaternion_residual < 1e-10
     assert np.all(sol >= model.lower) and np.all(sol <= model.upper)

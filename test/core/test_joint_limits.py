@@ -75,7 +75,7 @@ def test_joint_driven_into_limit_never_crosses(model, joint, side):
     its limit, reached in t_s = 2 s; the posture level keeps the other joints' shape, so the
     pose task pushes that joint into its limit. Perfect model. The joint must stop short."""
     from ptc_controller.core import cases
-    from ptc_controller.core.tasks.pose import quaternion_from_rotation
+    from ptc_controller.core.rotations import quaternion_from_matrix
     q0 = np.asarray(cases.start(1)[0], float)
     lo, hi = model.lower[3 + joint], model.upper[3 + joint]
     q_goal = q0.copy()
@@ -85,7 +85,7 @@ def test_joint_driven_into_limit_never_crosses(model, joint, side):
 
     def closest(gains):
         ctl = PredefinedTimeController(model, gains, posture=True)
-        ctl.set_goal(0.0, p, quaternion_from_rotation(R))
+        ctl.set_goal(0.0, p, quaternion_from_matrix(R))
         qs, acts, _ = simulate(model, ctl, q0, np.zeros(8), 4.0)
         margin = (qs[:, 3 + joint] - lo) if side == 'lower' else (hi - qs[:, 3 + joint])
         return margin.min(), acts[:, col].max()

@@ -8,8 +8,9 @@ import pinocchio as pin
 import pytest
 
 from ptc_controller.core import paths
-from ptc_controller.core.model import (ARM_JOINT_NAMES, EE_FRAME, JOINT_NAMES, ModelTerms,
-                                  RobotModel, quaternion_wxyz, rotation_from_quaternion)
+from ptc_controller.core.model import ModelTerms, RobotModel
+from ptc_controller.core.robot import ARM_JOINT_NAMES, EE_FRAME, JOINT_NAMES
+from ptc_controller.core.rotations import matrix_from_quaternion, quaternion_from_matrix
 from ptc_sim.world import World
 
 N_STATES = 120
@@ -217,15 +218,15 @@ def test_quaternion_helpers_round_trip():
     for _ in range(50):
         quat = rng.normal(size=4)
         quat /= np.linalg.norm(quat)
-        rot = rotation_from_quaternion(quat)
+        rot = matrix_from_quaternion(quat)
         np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-14)
         np.testing.assert_allclose(rot, pin.Quaternion(quat[0], *quat[1:]).matrix(),
                                    atol=1e-14)
-        back = quaternion_wxyz(rot)
+        back = quaternion_from_matrix(rot)
         assert back[0] >= 0
         np.testing.assert_allclose(back, quat * np.sign(quat[0]), atol=1e-12)
-    np.testing.assert_allclose(quaternion_wxyz(np.eye(3)), [1, 0, 0, 0])
+    np.testing.assert_allclose(quaternion_from_matrix(np.eye(3)), [1, 0, 0, 0])
     # scalar first: 90 deg about z
-    np.testing.assert_allclose(rotation_from_quaternion([np.cos(np.pi / 4), 0, 0,
+    np.testing.assert_allclose(matrix_from_quaternion([np.cos(np.pi / 4), 0, 0,
                                                          np.sin(np.pi / 4)]),
                                [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)

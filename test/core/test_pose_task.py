@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.tasks.pose import (PoseTask, misprinted_eq31, quaternion_from_rotation,
-                                       relative_quaternion, task_drift)
+from ptc_controller.core.tasks.pose import PoseTask, misprinted_eq31, task_drift
+from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
 
 GOAL_P = np.array([1.0, 2.0, 0.3])
 GOAL_Q = np.array([0.7071, 0.0, 0.7071, 0.0])
@@ -54,7 +54,7 @@ def test_error_zero_at_goal(model):
     rng = np.random.default_rng(0)
     q, qd = random_state(model, rng)
     terms = model.compute(q, qd)
-    Q = quaternion_from_rotation(terms.ee_rotation)
+    Q = quaternion_from_matrix(terms.ee_rotation)
     task = task_at(model, q, qd, terms.ee_position, Q)
     assert np.all(task.e == 0.0)
     # and the sign of the goal quaternion does not matter (shortest path)
@@ -66,7 +66,7 @@ def test_error_small_rotation_is_half_angle(model):
     q = np.zeros(8)
     q[3:] = 0.5 * (model.lower[3:] + model.upper[3:])
     terms = model.compute(q, np.zeros(8))
-    Q = np.array(quaternion_from_rotation(terms.ee_rotation))
+    Q = np.array(quaternion_from_matrix(terms.ee_rotation))
     ang = 0.01  # rotate the goal by 0.01 rad about world z: e_Q ~ -(R^T z) * ang / 2 in EE axes
     dq = np.array([np.cos(ang / 2), 0, 0, np.sin(ang / 2)])
     w, v = dq[0], dq[1:]

@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 
 from ptc_controller.core import actuation
+from ptc_controller.core import robot
 
 from ptc_controller.core import paths
-from ptc_controller.core.model import JOINT_NAMES, RobotModel
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import JOINT_NAMES
 from ptc_sim.world import BRAKE_DAMPING, PaperDisturbance, World
 
 CANDLE = np.array([2.9496, 1.1345, -2.5482, 1.7890, 2.9234])
@@ -44,7 +46,7 @@ def run(world, n):
 
 def test_defaults_and_names(world):
     assert world.joint_names == JOINT_NAMES
-    assert world.actuator_names == actuation.ACTUATOR_NAMES
+    assert world.actuator_names == robot.ACTUATOR_NAMES
     assert world.dt == 0.002 and world.time == 0.0
     np.testing.assert_array_equal(world.torque_limit, np.full(9, 20.0))
     q, qd = world.state()

@@ -21,7 +21,8 @@ from std_msgs.msg import Float64MultiArray
 
 from rosutil import PTC, wait_for
 from ptc_controller.core import cases
-from ptc_controller.core.model import JOINT_NAMES, RobotModel
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import JOINT_NAMES
 from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import fill_pose, named_vector, sec_to_stamp, stamp_to_sec
 

@@ -10,8 +10,8 @@ from ptc_controller.core.paths import ensure_ament_prefix
 ensure_ament_prefix()
 
 from ptc_msgs_py import markers  # noqa: E402
-from ptc_msgs_py.markers import (RobotMarkers, as_matrix, goal_markers, matrix_quat,  # noqa: E402
-                                 parse_visuals, quat_matrix, rpy_matrix)
+from ptc_msgs_py.markers import RobotMarkers, goal_markers, parse_visuals  # noqa: E402
+from ptc_controller.core.rotations import as_matrix, matrix_from_quaternion, matrix_from_rpy, quaternion_from_matrix
 
 SMALL_URDF = """<?xml version="1.0"?>
 <robot name="toy">
@@ -55,15 +55,15 @@ def test_rotation_helpers_round_trip():
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
         q *= np.sign(q[0])
-        R = quat_matrix(q)
+        R = matrix_from_quaternion(q)
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-12)
-        assert np.allclose(matrix_quat(R), q, atol=1e-9)
+        assert np.allclose(quaternion_from_matrix(R), q, atol=1e-9)
     for R in (np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])):
-        assert np.allclose(quat_matrix(matrix_quat(R)), R, atol=1e-12)
-    assert np.allclose(rpy_matrix(0, 0, 0.3), rot_z(0.3))
-    assert np.allclose(rpy_matrix(0.1, 0.2, 0.3),
-                       rot_z(0.3) @ quat_matrix([math.cos(0.1), 0, math.sin(0.1), 0])
-                       @ quat_matrix([math.cos(0.05), math.sin(0.05), 0, 0]))
+        assert np.allclose(matrix_from_quaternion(quaternion_from_matrix(R)), R, atol=1e-12)
+    assert np.allclose(matrix_from_rpy(0, 0, 0.3), rot_z(0.3))
+    assert np.allclose(matrix_from_rpy(0.1, 0.2, 0.3),
+                       rot_z(0.3) @ matrix_from_quaternion([math.cos(0.1), 0, math.sin(0.1), 0])
+                       @ matrix_from_quaternion([math.cos(0.05), math.sin(0.05), 0, 0]))
     with pytest.raises(ValueError):
         as_matrix([1.0, 0.0])
 
@@ -83,7 +83,7 @@ def test_parse_visuals():
 def test_robot_markers_follow_poses():
     rm = RobotMarkers(SMALL_URDF)
     p_base, R_base = np.array([1.0, 2.0, 0.0]), rot_z(math.pi / 2)
-    p_arm, R_arm = np.array([1.0, 2.0, 0.3]), rot_z(math.pi / 2) @ rpy_matrix(0, 0.4, 0)
+    p_arm, R_arm = np.array([1.0, 2.0, 0.3]), rot_z(math.pi / 2) @ matrix_from_rpy(0, 0.4, 0)
     poses = {'base': (p_base, R_base), 'arm': (p_arm, R_arm),
              'end_effector': (np.array([1.0, 2.0, 0.7]), np.eye(3))}
     arr = rm.robot(poses, t=12.5)
@@ -97,13 +97,13 @@ def test_robot_markers_follow_poses():
         assert m.header.frame_id == 'world'
         assert (m.header.stamp.sec, m.header.stamp.nanosec) == (12, 500_000_000)
     assert np.allclose(pos_of(box), p_base + R_base @ [0.1, 0, 0.05])   # = (1, 2.1, 0.05)
-    assert np.allclose(quat_matrix(quat_of(box)), R_base)
+    assert np.allclose(matrix_from_quaternion(quat_of(box)), R_base)
     assert np.allclose(pos_of(cyl), p_arm + R_arm @ [0, 0, 0.2])
-    assert np.allclose(quat_matrix(quat_of(cyl)), R_arm @ rpy_matrix(math.pi / 2, 0, 0))
+    assert np.allclose(matrix_from_quaternion(quat_of(cyl)), R_arm @ matrix_from_rpy(math.pi / 2, 0, 0))
     assert (cyl.scale.x, cyl.scale.y, cyl.scale.z) == (0.04, 0.04, 0.4)
     assert (box.color.r, box.color.g, box.color.b) == (1.0, 0.0, 0.0)
     # quaternion (w, x, y, z) poses give the same markers
-    q_poses = {k: (p, matrix_quat(R)) for k, (p, R) in poses.items()}
+    q_poses = {k: (p, quaternion_from_matrix(R)) for k, (p, R) in poses.items()}
     arr2 = RobotMarkers(SMALL_URDF).robot(q_poses, t=12.5)
     for a, b in zip(robot, [m for m in arr2.markers if m.ns == 'robot']):
         assert np.allclose(pos_of(a), pos_of(b)) and np.allclose(quat_of(a), quat_of(b))
@@ -112,13 +112,13 @@ def test_robot_markers_follow_poses():
 
 
 def test_goal_markers_axes():
-    R = rot_z(0.7) @ rpy_matrix(0.3, -0.2, 0.0)
+    R = rot_z(0.7) @ matrix_from_rpy(0.3, -0.2, 0.0)
     ms = goal_markers([0.5, 0.1, 0.8], R, t=3.0)
     from visualization_msgs.msg import Marker
     assert [m.type for m in ms] == [Marker.SPHERE] + [Marker.ARROW] * 3
     assert all(np.allclose(pos_of(m), [0.5, 0.1, 0.8]) for m in ms)
     for k, m in enumerate(ms[1:]):     # each arrow's +x is the goal's k-th axis
-        assert np.allclose(quat_matrix(quat_of(m))[:, 0], R[:, k], atol=1e-12)
+        assert np.allclose(matrix_from_quaternion(quat_of(m))[:, 0], R[:, k], atol=1e-12)
         assert m.scale.x == markers.AXIS_LENGTH
     assert len({(m.ns, m.id) for m in ms}) == 4
     assert len(goal_markers([0, 0, 0])) == 1

@@ -23,7 +23,7 @@ from ptc_controller.core import cases
 
 from ptc_controller.core import gains as params
 from ptc_controller.node import settings as node_settings
-from ptc_controller.core.model import JOINT_NAMES
+from ptc_controller.core.robot import JOINT_NAMES
 from ptc_msgs_py.conversions import (QUATERNION_NORM_TOLERANCE, JointStateReader,
                                      command_from_msg, goal_from_msg)
 

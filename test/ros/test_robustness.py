@@ -21,7 +21,8 @@ from ptc_controller.node import controller_node as ctl_node
 from ptc_controller.core import gains as params
 from ptc_controller.node import settings as node_settings
 from ptc_controller.core.controller import MAX_GOAL_DISTANCE, PredefinedTimeController
-from ptc_controller.core.model import JOINT_NAMES, RobotModel
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import JOINT_NAMES
 from ptc_msgs_py.conversions import fill_pose, named_vector, sec_to_stamp
 
 LIMIT = 20.0                  # N m, actuator limit of the sim (default) and the paper

@@ -34,53 +34,13 @@ the same quantity from its Cholesky factor without forming A^-1).
 """
 import numpy as np
 
-
-def quaternion_from_rotation(R):
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), any sign."""
-    return _quaternion_from_rows(R.tolist())
-
-
-def _quaternion_from_rows(rows):
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
-    tr = r00 + r11 + r22
-    # branch on the largest of (tr, r00, r11, r22) so the square root is never small
-    if tr >= r00 and tr >= r11 and tr >= r22:
-        w = 0.5 * (1.0 + tr) ** 0.5
-        f = 0.25 / w
-        q = (w, (r21 - r12) * f, (r02 - r20) * f, (r10 - r01) * f)
-    elif r00 >= r11 and r00 >= r22:
-        x = 0.5 * (1.0 + r00 - r11 - r22) ** 0.5
-        f = 0.25 / x
-        q = ((r21 - r12) * f, x, (r01 + r10) * f, (r02 + r20) * f)
-    elif r11 >= r22:
-        y = 0.5 * (1.0 - r00 + r11 - r22) ** 0.5
-        f = 0.25 / y
-        q = ((r02 - r20) * f, (r01 + r10) * f, y, (r12 + r21) * f)
-    else:
-        z = 0.5 * (1.0 - r00 - r11 + r22) ** 0.5
-        f = 0.25 / z
-        q = ((r10 - r01) * f, (r02 + r20) * f, (r12 + r21) * f, z)
-    return q
+from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
 
 
 def misprinted_eq31(Q, Q_d):
     """Eq. 31 exactly as printed (vector part of Q (x) Q_d): kept to document the misprint."""
     Q, Q_d = np.asarray(Q, float), np.asarray(Q_d, float)
     return Q_d[0] * Q[1:] + Q[0] * Q_d[1:] - np.cross(Q_d[1:], Q[1:])
-
-
-def relative_quaternion(Q, Q_d):
-    """(eta, eps) of Q_d* (x) Q with eta >= 0 (corrected eq. 31), from two (w,x,y,z) tuples."""
-    w, x, y, z = Q
-    wd, xd, yd, zd = Q_d
-    eta = wd * w + xd * x + yd * y + zd * z
-    # eta_d eps - eta_c eps_d - eps_d x eps
-    ex = wd * x - w * xd - (yd * z - zd * y)
-    ey = wd * y - w * yd - (zd * x - xd * z)
-    ez = wd * z - w * zd - (xd * y - yd * x)
-    if eta < 0.0:  # the other cover of the same rotation: take the short way round
-        eta, ex, ey, ez = -eta, -ex, -ey, -ez
-    return eta, ex, ey, ez
 
 
 def task_drift(J, Jdot_qd, A, b):
@@ -123,9 +83,7 @@ class PoseTask:
         # The 3-vectors and 3x3 products are done on Python floats (a numpy call on a
         # 3-vector costs more than its arithmetic); numpy only for the 3 x n Jacobian rows.
         rows = terms.ee_rotation.tolist()
-        Qc = _quaternion_from_rows(rows)
-        if Qc[0] < 0.0:
-            Qc = (-Qc[0], -Qc[1], -Qc[2], -Qc[3])
+        Qc = quaternion_from_matrix(rows)
         self.quaternion = Qc
         eta, ex, ey, ez = relative_quaternion(Qc, self.goal_quaternion)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
