@@ -13,7 +13,7 @@ BENCH_OUT ?= bench/results
 
 .PHONY: install demo test bench clean
 
-# The TSID peer (benchmarks only, never `make test`): builds/caches libtsid once.
+# The TSID peer (benchmarks and tests): builds/caches libtsid once.
 include mk/tsid.mk
 
 $(VPY):
@@ -37,8 +37,12 @@ install: $(PKG_STAMP)
 demo: install
 	$(PTC) demo
 
-test: install
-	$(VPY) -m pytest test $(PYTEST_ARGS)
+# TSID (the benchmarks' peer) is part of the test set-up: its comparisons are tested too. The
+# first build takes 5-10 min on 2 cores; the wheel is cached outside the repository
+# (PTC_WHEEL_CACHE), so later runs install it in seconds. ci_guards: no child process
+# outlives the run; with CI=true a skipped test fails it; -rs prints every skip's reason.
+test: install tsid
+	PYTHONPATH=test $(VPY) -m pytest -p ci_guards -rs test $(PYTEST_ARGS)
 
 bench: install tsid
 	$(PTC) bench paper --out $(BENCH_OUT)/paper
