@@ -1,5 +1,7 @@
 # TSID, the benchmarks' peer (optional; not part of `make test`).
 # Included from the top-level Makefile, which defines VENV, VPY and DEPS_STAMP.
+# $(TSID_BUILD_SCRIPT) prints exactly one line on stdout, the wheel's path (its logs go to
+# stderr; test/tools/test_build_tsid_wheel.py checks that contract).
 #
 #   make tsid             build (once, cached) libtsid from source against the venv's
 #                         libpinocchio and install it with the tsid bindings into .venv
@@ -43,6 +45,7 @@ $(TSID_STAMP): $(DEPS_STAMP) $(TSID_BUILD_SCRIPT)
 	echo "tsid: venv has pin $$pin_v, libpinocchio $$lib_v"; \
 	whl=$$(PYTHON=$(VPY) LIBTSID_VERSION=$(TSID_VERSION) LIBPINOCCHIO_VERSION=$$lib_v \
 	    BUILD_JOBS=$(TSID_BUILD_JOBS) bash $(TSID_BUILD_SCRIPT)); \
+	test -f "$$whl" || { echo "tsid: $(TSID_BUILD_SCRIPT) printed no wheel path (got: $$whl)" >&2; exit 1; }; \
 	cons=$$(mktemp); trap 'rm -f "$$cons"' EXIT; \
 	printf 'pin==%s\nlibpinocchio==%s\nlibtsid==%s\ntsid==%s\n' \
 	    "$$pin_v" "$$lib_v" "$(TSID_VERSION)" "$(TSID_VERSION)" > "$$cons"; \
