@@ -17,7 +17,7 @@ SUBCOMMANDS = {
     'demo': ('ptc_controller.tools.demo', 'sim + controller + recorder, one goal, plots'),
     'plot': ('ptc_controller.tools.figures', "the paper's figures from a recording"),
     'bench': ('ptc_controller.tools.bench', 'benchmarks: `ptc bench paper|perf --out DIR`'),
-    'gains': ('ptc_controller.tools.gain_derivation', 'derive super-twisting gains from a disturbance bound'),
+    'gains': ('ptc_controller.tools.gain_cli', 'derive super-twisting gains from a disturbance bound'),
 }
 
 

@@ -1,4 +1,5 @@
-"""Super-twisting gains from measured disturbance bounds (``ptc gains``), self-consistently.
+"""Super-twisting gains from measured disturbance bounds, self-consistently (``ptc gains``:
+``gain_cli``).
 
 The closed loop of one task coordinate (paper eq. 1, 6, 9, 19, 23)
 --------------------------------------------------------------------
@@ -67,14 +68,16 @@ otherwise take the element-wise maximum of all bounds measured so far and derive
 the decomposition (P) psi hardly depends on the gains and one round suffices (measured; the
 iterations are written to the gain set's provenance).
 """
-import argparse
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
-import yaml
+
+from ptc_controller.core import cases
+from ptc_controller.core import gains as params
+from ptc_controller.core.controller import PredefinedTimeController
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import PERIOD_S
+from ptc_controller.tools import closed_loop as loop
 
 TASK_COORDS = ('x', 'y', 'z', 'qx', 'qy', 'qz')
 CONDITION = ('Moreno & Osorio 2012 (IEEE TAC 57(4)) for s\' = b w + psi, b in [b_min, 1] '
@@ -244,7 +247,7 @@ def regular_periods(run, tol=DEFICIT_TOL):
     return ok
 
 
-def measure_run(run, gains, b, smooth=DEFAULT_SMOOTH, dt=0.002):
+def measure_run(run, gains, b, smooth=DEFAULT_SMOOTH, dt=PERIOD_S):
     """measure_disturbance on a closed_loop() recording with the run's own k_fr."""
     regular = regular_periods(run)
     m = measure_disturbance(run['e_dot'], run['u'], dt, smooth, achieved=run['u'] -
@@ -259,62 +262,40 @@ def measure_run(run, gains, b, smooth=DEFAULT_SMOOTH, dt=0.002):
 
 
 def closed_loop(case, gains, model_scale=0.8, disturbance=True, duration=None, kind='stc',
-                posture=True, dt=0.002, record=None, q0=None, goal=None):
-    """In-process closed loop (World + controller), goal at t = 0; returns recorded arrays.
+                posture=True, dt=PERIOD_S, record=None, q0=None, goal=None):
+    """In-process closed loop (``closed_loop.run``: World + controller), goal at t = 0.
 
     ``case`` 1-3 selects Table 1's start and goal; ``q0`` (8,) and ``goal`` (p, Q wxyz)
     override them. Recorded per tick: t, q, qd, e, e_dot, u, tau9 (commanded), lim, damped,
     total (step seconds), s, v, e_ref, e_ref_dot, ff (eq. 6 feed-forward), deficit (u minus
     the acceleration the controller's model realises); per period: applied (9,), clamped.
+    ``record(k, step_result)`` is called every tick.
     """
-    from ptc_controller.core import cases
-    from ptc_controller.core.controller import PredefinedTimeController
-    from ptc_controller.core.model import RobotModel
-    from ptc_sim.world import PaperDisturbance, World
-    if q0 is None:
-        q0 = cases.start(case)[0]
-    q0 = np.asarray(q0, float)
-    goal_p, goal_q = cases.goal() if goal is None else goal
+    q0 = cases.start(case)[0] if q0 is None else q0
+    goal = cases.goal() if goal is None else goal
     ctl = PredefinedTimeController(RobotModel(inertia_scale=model_scale), gains, kind=kind,
                                    posture=posture)
-    world = World(dt=dt, torque_limit=20.0,
-                  disturbance=PaperDisturbance() if disturbance else None)
-    world.reset(q0, np.zeros(8))
+    ticks = {k: [] for k in _TICK_FIELDS}
+
+    def on_tick(k, t, q, qd, r):
+        for key, attr in _TICK_FIELDS.items():
+            if attr is not None:
+                ticks[key].append(getattr(r, attr))
+        ticks['total'].append(r.timings['total'])
+        ticks['deficit'].append(ctl._deficit.copy())
+        if record is not None:
+            record(k, r)
     n = int(round((duration if duration is not None else gains.t_s + 2.0) / dt))
-    keys = ('t', 'q', 'qd', 'e', 'e_dot', 'u', 'tau9', 'lim', 'damped', 'total', 's', 'v',
-            'e_ref', 'e_ref_dot', 'ff', 'deficit', 'applied', 'clamped')
-    out = {k: [] for k in keys}
-    rejected = 0
-    try:
-        for k in range(n + 1):
-            t = world.time
-            q, qd = world.state()
-            if k == 0:
-                ctl.set_goal(t, goal_p, goal_q)
-            r = ctl.step(t, q, qd)
-            for key, val in (('t', t), ('q', q), ('qd', qd), ('e', r.task_error),
-                             ('e_dot', r.task_error_rate), ('u', r.task_input),
-                             ('tau9', r.actuator_torque), ('lim', r.limit_activation),
-                             ('damped', r.damping_active), ('total', r.timings['total']),
-                             ('s', r.sliding_surface), ('v', r.integrator),
-                             ('e_ref', r.reference), ('e_ref_dot', r.reference_rate),
-                             ('ff', r.reference_accel), ('deficit', ctl._deficit.copy())):
-                out[key].append(val)
-            if record is not None:
-                record(k, r)
-            if k < n:
-                try:
-                    world.command_actuators(r.actuator_torque)
-                except ValueError:  # like the sim node: keep the last valid command
-                    rejected += 1
-                out['clamped'].append(bool(world.last_clamped.any()))
-                world.step()
-                out['applied'].append(world.applied_actuator_torque.copy())
-    finally:
-        world.close()
-    result = {k: np.asarray(v) for k, v in out.items()}
-    result['rejected_commands'] = rejected
+    result = loop.run(ctl, q0, goal, n, disturbance, on_tick, dt=dt)
+    result.update({k: np.asarray(v) for k, v in ticks.items()})
     return result
+
+
+# StepResult attribute per recorded key ('total' and 'deficit' are filled apart)
+_TICK_FIELDS = {'e': 'task_error', 'e_dot': 'task_error_rate', 'u': 'task_input',
+                'lim': 'limit_activation', 'damped': 'damping_active', 's': 'sliding_surface',
+                'v': 'integrator', 'e_ref': 'reference', 'e_ref_dot': 'reference_rate',
+                'ff': 'reference_accel', 'total': None, 'deficit': None}
 
 
 def errors_at(run, t_f):
@@ -338,7 +319,6 @@ def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturb
     Returns a dict: L, M (the bounds the final gains were derived from), k1, k2, b_min,
     covered (bool), history (one entry per run), final (the check run's measurement).
     """
-    from ptc_controller.core.gains import with_gains
     b_min = _check_b_min(min(model_scale, 1.0) if b_min is None else b_min)
     gains, history = base, []
     L = np.zeros(6)
@@ -378,7 +358,7 @@ def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturb
         # bounds only grow: every run so far must be covered by the next gains
         L, M = np.maximum(L, meas['L']), np.maximum(M, meas['M'])
         k1_d, k2_d = derive(L, M, margin, base.t_s, k1_min=min(base.k1), k1=k1, b_min=b_min)
-        gains = with_gains(base, k1=tuple(k1_d), k2=tuple(k2_d))
+        gains = params.with_gains(base, k1=tuple(k1_d), k2=tuple(k2_d))
     # second check: the condition also holds for the smallest *identified* b (no margin)
     final = history[-1]
     b_id = min([b for b, r2 in zip(final['b_identified'], final['b_fit_r2'])
@@ -389,149 +369,3 @@ def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturb
     return {'L': L, 'M': M, 'k1': k1_d, 'k2': k2_d, 'b_min': b_min, 'covered': covered,
             'b_identified_min': float(b_id), 'covered_with_identified_b': covered_id,
             'history': history, 'gains': gains}
-
-
-# ---------------------------------------------------------------------- files and CLI
-def _git_revision():
-    try:
-        return subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
-                              text=True, timeout=5, cwd=Path(__file__).parent).stdout.strip()
-    except Exception:
-        return ''
-
-
-def default_out_dir():
-    """./config of a source checkout when run from one, else the installed config dir."""
-    local = Path.cwd() / 'config'
-    if (local / 'controller.yaml').is_file():
-        return local
-    from ptc_controller.core import paths
-    return paths.config_path('controller.yaml').parent
-
-
-def write_gain_set(path, name, base, k1, k2, provenance, derivation):
-    """config/gains_<name>.yaml: the base set's other gains, derived k1/k2, provenance."""
-    values = base.as_dict()
-    values.pop('t_s', None)
-    values['k1'] = [round(float(v), 6) for v in k1]
-    values['k2'] = [round(float(v), 6) for v in k2]
-    doc = {'name': name, 'provenance': provenance, 'derivation': derivation}
-    doc.update(values)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, 'w') as fh:
-        fh.write(f'# Gain set "{name}", written by `ptc gains` (ptc_controller/gains.py).\n')
-        yaml.safe_dump(doc, fh, sort_keys=False, width=100)
-    return path
-
-
-def _vec(values, name):
-    if values is None:
-        return None
-    if len(values) not in (1, 6):
-        raise ValueError(f'--{name} takes 1 or 6 values (x, y, z, qx, qy, qz)')
-    return np.broadcast_to(np.asarray(values, float), (6,)).copy()
-
-
-def _from_run(args, base):
-    case = int(str(args.from_run).removeprefix('case'))
-    res = derive_from_run(case, base, margin=args.margin, b_min=args.b_min,
-                          model_scale=args.model_scale, disturbance=not args.no_disturbance,
-                          smooth=args.smooth, max_iterations=args.iterations,
-                          k1=_vec(args.k1, 'k1'))
-    last = res['history'][-1]
-    print(f'ptc gains: bounds covered by the gains in the run made with them (margin '
-          f'{args.margin}): {res["covered"]} after {len(res["history"]) - 1} derivation(s)')
-    source = {
-        'run': f'case {case}, in-process World + controller (goal at t = 0, t_s = '
-               f'{base.t_s:g} s, {base.t_s + 2:g} s recorded), model scale {args.model_scale}, '
-               f'disturbance '
-               f'{"none" if args.no_disturbance else "PaperDisturbance(2.0, (1,1,1))"}, '
-               f'base gains {args.base}',
-        'measurement': 'psi_k = (e\'_{k+1} - e\'_k)/dt - b_min a_k + (1 - b_min)(k_fr eps2_k - '
-                       f'ff_k); moving average of {args.smooth} sample(s) (1 = none), then '
-                       'finite difference for psi\'; max over the regular periods (pose level not '
-                       f'damped, |u - a| <= {DEFICIT_TOL:g}, no torque clamped)',
-        'iterations': res['history'],
-        'bounds_covered': res['covered'],
-        'b_identified_min': round(res['b_identified_min'], 4),
-        'covered_with_identified_b_no_margin': res['covered_with_identified_b'],
-        'achieved_margin_final': list(last.get('achieved_margin') or []),
-    }
-    return res['L'], res['M'], res['k1'], res['k2'], res['b_min'], source, res['covered']
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog='ptc gains', description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--L', type=float, nargs='+', help='|psi| bound(s): 1 or 6 values')
-    ap.add_argument('--M', type=float, nargs='+', help="|psi'| bound(s): 1 or 6 values")
-    ap.add_argument('--from-run', metavar='caseN',
-                    help='measure the bounds in in-process closed loops (e.g. case3) until '
-                         'self-consistent')
-    ap.add_argument('--margin', type=float, default=1.1, help='multiplier > 1 (default 1.1)')
-    ap.add_argument('--b-min', type=float, default=None,
-                    help='lower bound of the control coefficient b in (0, 1] (default: '
-                         'min(model scale, 1) with --from-run, 1 with --L/--M)')
-    ap.add_argument('--k1', type=float, nargs='+', help='fix k1 (1 or 6 values)')
-    ap.add_argument('--name', default='derived', help='writes config/gains_<NAME>.yaml')
-    ap.add_argument('--base', default='paper', help='gain set for the other gains/first run')
-    ap.add_argument('--model-scale', type=float, default=0.8)
-    ap.add_argument('--no-disturbance', action='store_true')
-    ap.add_argument('--iterations', type=int, default=6,
-                    help='maximum number of derive/re-measure rounds (default 6)')
-    ap.add_argument('--smooth', type=int, default=DEFAULT_SMOOTH,
-                    help='centred moving-average samples before differentiating psi '
-                         f'(default {DEFAULT_SMOOTH})')
-    ap.add_argument('--out-dir', default=None, help='default: ./config or the installed one')
-    args = ap.parse_args(argv)
-    from ptc_controller.core import gains as params
-    covered = None
-    try:
-        base = params.load_gains(args.base)
-        if args.from_run:
-            L, M, k1, k2, b_min, source, covered = _from_run(args, base)
-            if k1 is None:
-                raise ValueError('no derivation was made (--iterations 0?)')
-        else:
-            if args.L is None or args.M is None:
-                ap.error('give --L and --M, or --from-run caseN')
-            b_min = _check_b_min(1.0 if args.b_min is None else args.b_min)
-            L, M = _vec(args.L, 'L'), _vec(args.M, 'M')
-            k1, k2 = derive(L, M, args.margin, base.t_s, k1_min=min(base.k1),
-                            k1=_vec(args.k1, 'k1'), b_min=b_min)
-            source = {'bounds': 'given on the command line'}
-    except ValueError as exc:
-        print(f'ptc gains: {exc}', file=sys.stderr)
-        return 2
-    derivation = {'condition': CONDITION, 'margin': float(args.margin),
-                  'b_min': float(b_min),
-                  'b_min_reason': ('controller model = model_scale x every inertial parameter '
-                                   '-> b = model_scale exactly (gains.py docstring)'
-                                   if args.from_run and args.b_min is None else
-                                   'given' if args.b_min is not None else
-                                   'default 1 (no control-coefficient uncertainty)'),
-                  'k1_rule': K1_RULE if args.k1 is None else 'given',
-                  'L': [round(float(v), 6) for v in L], 'M': [round(float(v), 6) for v in M],
-                  'k2_lower_bound': [round(float(v), 6) for v in
-                                     np.maximum(k2_lower_bound(k1, M, b_min),
-                                                heuristic_k2(L, base.t_s, b_min))],
-                  'coordinates': list(TASK_COORDS), 'source': source,
-                  'command': 'ptc gains ' + ' '.join(argv if argv is not None
-                                                     else sys.argv[1:]),
-                  'git_revision': _git_revision()}
-    provenance = (f'derived by `ptc gains` from |psi| <= L, |psi\'| <= M per coordinate, '
-                  f'b in [{b_min:g}, 1], margin {args.margin}; other gains from the '
-                  f'"{args.base}" set' + ('' if covered is None else
-                                          f'; bounds covered: {covered}'))
-    out_dir = Path(args.out_dir) if args.out_dir else default_out_dir()
-    path = write_gain_set(out_dir / f'gains_{args.name}.yaml', args.name, base, k1, k2,
-                          provenance, derivation)
-    print(f'ptc gains: k1 = {np.round(k1, 3).tolist()}')
-    print(f'ptc gains: k2 = {np.round(k2, 3).tolist()}')
-    print(f'ptc gains: wrote {path}')
-    return 0 if covered is not False else 1
-
-
-if __name__ == '__main__':
-    sys.exit(main())

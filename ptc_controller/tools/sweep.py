@@ -31,11 +31,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_controller.core import paths
+from ptc_controller.core.controller import PredefinedTimeController
+from ptc_controller.core.gains import load_gains
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import ARM, PERIOD_S, TORQUE_LIMIT_NM
+from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
+from ptc_controller.tools import closed_loop as loop
 from ptc_controller.tools.metrics import ORIENTATION_BOUND, POSITION_BOUND_M
+from ptc_controller.tools.peer_tsid import TsidReach
 
 T_S_VALUES = (1.0, 2.0, 4.0, 8.0)
-DT = 0.002
-TORQUE_LIMIT_NM = 20.0
 # condition -> (model scale, disturbance on, gain set)
 DEFAULT_CONDITIONS = ('nominal', 'uncertain_derived')
 CONDITIONS = {
@@ -46,20 +52,17 @@ CONDITIONS = {
     'uncertain_derived': dict(model_scale=0.8, disturbance=True, gains='derived',
                               text='0.8 model + 2 sin(t) N force, derived gains'),
 }
-ARM = slice(3, 8)
 DIVERGED_SPEED = 1e3   # rad/s: a run whose arm got faster than this is counted as diverged
 
 
 # ------------------------------------------------------------------ helpers
 @lru_cache(maxsize=1)
 def true_model():
-    from ptc_controller.core.model import RobotModel
     return RobotModel()
 
 
 def pose_error(q, goal_p, goal_q, model=None):
     """(|e_p| [m], |e_Q|) of configuration q against the goal (true model's FK)."""
-    from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
     model = model or true_model()
     p, R = model.ee_pose(q)
     _, ex, ey, ez = relative_quaternion(quaternion_from_matrix(R), tuple(goal_q))
@@ -70,7 +73,6 @@ def scaled_urdf(factor, directory=None):
     """A copy of the project's URDF with every mass and inertia multiplied by ``factor``
     (what model.scale_inertias does to the controller's Pinocchio model): the TSID peer's
     model in the paper's case 3. Returns the path (cached per factor in ``directory``)."""
-    from ptc_controller.core import paths
     src = Path(paths.urdf_path())
     directory = Path(directory or tempfile.gettempdir()) / f'ptc_urdf_scaled_{os.getuid()}'
     directory.mkdir(parents=True, exist_ok=True)
@@ -98,98 +100,80 @@ def make_controller(controller, gains_name, t_s, model_scale, tsid_options=None)
     """('stc'|'pd', gain set) -> PredefinedTimeController; 'tsid-constant'|'tsid-minjerk'
     -> TsidReach on the (scaled) URDF."""
     if controller in ('stc', 'pd'):
-        from ptc_controller.core.controller import PredefinedTimeController
-        from ptc_controller.core.model import RobotModel
-        from ptc_controller.core.gains import load_gains
         gains = load_gains(gains_name, t_s=t_s)
         return PredefinedTimeController(RobotModel(inertia_scale=model_scale), gains,
                                         kind=controller)
     if controller.startswith('tsid-'):
-        from ptc_controller.tools.peer_tsid import TsidReach
         opts = dict(kp_posture=0.0)
         opts.update(tsid_options or {})
         urdf = None if model_scale == 1.0 else scaled_urdf(model_scale)
-        return TsidReach(urdf_path=urdf, dt=DT, torque_limit=TORQUE_LIMIT_NM,
+        return TsidReach(urdf_path=urdf, dt=PERIOD_S, torque_limit=TORQUE_LIMIT_NM,
                          trajectory=controller.removeprefix('tsid-'), t_s=t_s, **opts)
     raise ValueError(f'unknown controller {controller!r}')
 
 
 def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0,
              disturbance=False, after_s=2.0, tsid_options=None, trace=False):
-    """One reach from rest at q0 to goal = (p, Q wxyz), goal at t = 0, for t_s + after_s.
+    """One reach from rest at q0 to goal = (p, Q wxyz), goal at t = 0, for t_s + after_s
+    (``closed_loop.run``).
 
     Returns a dict of figures of merit (module docstring); with ``trace`` also the arrays
     t, e_p, e_Q, q, qd, tau9 (applied).
     """
-    from ptc_controller.core import actuation
-    from ptc_sim.world import PaperDisturbance, World
     wall0 = time.perf_counter()
     goal_p = np.asarray(goal[0], float)
     goal_q = np.asarray(goal[1], float)
     goal_q = goal_q / np.linalg.norm(goal_q)
     ctl = make_controller(controller, gains, t_s, model_scale, tsid_options)
     is_tsid = controller.startswith('tsid-')
-    world = World(dt=DT, torque_limit=TORQUE_LIMIT_NM,
-                  disturbance=PaperDisturbance() if disturbance else None)
     model = true_model()
-    n = int(round((t_s + after_s) / DT))
-    k_f = int(round(t_s / DT))
-    e_p = np.zeros(n + 1)
-    e_q = np.zeros(n + 1)
-    qs = np.zeros((n + 1, 8))
-    qds = np.zeros((n + 1, 8))
-    applied = np.zeros((n, 9))
-    commanded_peak = np.zeros(9)
-    clamped = np.zeros(n, bool)
-    step_times = np.zeros(n + 1)
-    damped = np.zeros(n + 1, bool)          # pose level near-singular (damped inverse)
-    limits_on = np.zeros(n + 1, bool)       # any joint-limit row active
-    rejected = 0
-    tau9 = np.zeros(9)
-    try:
-        world.reset(np.asarray(q0, float), np.zeros(8))
-        for k in range(n + 1):
-            t = world.time
-            q, qd = world.state()
-            qs[k], qds[k] = q, qd
-            e_p[k], e_q[k] = pose_error(q, goal_p, goal_q, model)
-            if k == 0:
-                ctl.set_goal(t, goal_p, goal_q)
-            c0 = time.perf_counter()
-            if is_tsid:
-                tau8 = ctl.step(t, q, qd)
-                actuation.actuators_from_generalized(float(q[2]), tau8, out=tau9)
-                step_times[k] = ctl.last_step_time_s
-            else:
-                r = ctl.step(t, q, qd)
-                tau9[:] = r.actuator_torque
-                step_times[k] = r.timings['total']
-                damped[k] = r.damping_active
-                limits_on[k] = bool((r.limit_activation > 0.0).any())
-            del c0
-            if k == n:
-                break
-            np.maximum(commanded_peak, np.abs(tau9), out=commanded_peak)
-            try:
-                world.command_actuators(tau9)
-            except ValueError:   # like the sim node: keep the last valid command
-                rejected += 1
-            clamped[k] = world.last_clamped.any()
-            world.step()
-            applied[k] = world.applied_actuator_torque
-    finally:
-        world.close()
+    n = int(round((t_s + after_s) / PERIOD_S))
+    tick = {k: np.zeros(n + 1) for k in ('e_p', 'e_q', 'step_time')}
+    tick.update({k: np.zeros(n + 1, bool) for k in ('damped', 'limits_on')})
+
+    def on_tick(k, t, q, qd, r):    # closed_loop.run's callback signature
+        tick['e_p'][k], tick['e_q'][k] = pose_error(q, goal_p, goal_q, model)
+        if is_tsid:
+            tick['step_time'][k] = ctl.last_step_time_s
+            return
+        tick['step_time'][k] = r.timings['total']
+        tick['damped'][k] = r.damping_active             # pose level near-singular
+        tick['limits_on'][k] = bool((r.limit_activation > 0.0).any())
+    run = loop.run(loop.TsidStepper(ctl) if is_tsid else ctl, q0, (goal_p, goal_q), n,
+                   disturbance, on_tick)
+    out = {'controller': controller, 'gains': gains if not is_tsid else None, 't_s': t_s,
+           'model_scale': model_scale, 'disturbance': bool(disturbance)}
+    out.update(reach_figures(run, tick, int(round(t_s / PERIOD_S)), model))
+    out['wall_s'] = time.perf_counter() - wall0
+    if not is_tsid:
+        k_f = int(round(t_s / PERIOD_S))
+        out['damped_time_s'] = float(tick['damped'].sum() * PERIOD_S)
+        out['damped_at_tf'] = bool(tick['damped'][k_f])
+        out['limit_active_at_tf'] = bool(tick['limits_on'][k_f])
+        out['limit_active_time_s'] = float(tick['limits_on'].sum() * PERIOD_S)
+    else:
+        out['qp_failures'] = int(ctl.failures)
+        out['tsid_options'] = {'kp_posture': 0.0, **(tsid_options or {})}
+    if trace:
+        out['trace'] = {'t': np.arange(n + 1) * PERIOD_S, 'e_p': tick['e_p'], 'e_Q': tick['e_q'],
+                        'q': run['q'], 'qd': run['qd'], 'tau9': run['applied']}
+    return out
+
+
+def reach_figures(run, tick, k_f, model):
+    """Figures of merit of one ``closed_loop.run`` with per-tick pose errors and step times."""
+    e_p, e_q, qs, qds = tick['e_p'], tick['e_q'], run['q'], run['qd']
+    n = len(e_p) - 1
     ok = (e_p < POSITION_BOUND_M) & (e_q < ORIENTATION_BOUND)
     bad = np.flatnonzero(~ok)
-    settle = (0.0 if not bad.size else (bad[-1] + 1) * DT if bad[-1] < n else math.nan)
+    settle = (0.0 if not bad.size else (bad[-1] + 1) * PERIOD_S if bad[-1] < n else math.nan)
     lo, hi = model.lower[ARM], model.upper[ARM]
     margin_lo = (qs[:, ARM] - lo).min(axis=0)
     margin_hi = (hi - qs[:, ARM]).min(axis=0)
     crossing = float(max(0.0, -margin_lo.min(), -margin_hi.min()))
-    peak = np.abs(applied).max(axis=0)
-    out = {
-        'controller': controller, 'gains': gains if not is_tsid else None, 't_s': t_s,
-        'model_scale': model_scale, 'disturbance': bool(disturbance),
+    peak = np.abs(run['applied']).max(axis=0)
+    commanded_peak = np.abs(run['tau9'][:n]).max(axis=0)
+    return {
         'e_p_tf_m': float(e_p[k_f]), 'e_Q_tf': float(e_q[k_f]),
         'e_p_max_after_m': float(e_p[k_f:].max()), 'e_Q_max_after': float(e_q[k_f:].max()),
         'e_p_initial_m': float(e_p[0]), 'e_Q_initial': float(e_q[0]),
@@ -198,27 +182,15 @@ def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0
         'settle_time_s': float(settle),
         'peak_torque_nm': float(peak.max()), 'peak_torque_per_actuator_nm': peak.tolist(),
         'peak_commanded_torque_nm': float(commanded_peak.max()),
-        'clamped_time_s': float(clamped.sum() * DT), 'rejected_commands': rejected,
+        'clamped_time_s': float(run['clamped'].sum() * PERIOD_S),
+        'rejected_commands': run['rejected_commands'],
         'closest_to_lower_limit_rad': margin_lo.tolist(),
         'closest_to_upper_limit_rad': margin_hi.tolist(),
         'hard_limit_crossed': bool(crossing > 0.0), 'max_limit_crossing_rad': crossing,
         'peak_arm_joint_speed_rad_s': float(np.abs(qds[:, ARM]).max()),
-        'step_time_median_s': float(np.median(step_times)),
-        'step_time_p99_s': float(np.percentile(step_times, 99)),
-        'wall_s': time.perf_counter() - wall0,
+        'step_time_median_s': float(np.median(tick['step_time'])),
+        'step_time_p99_s': float(np.percentile(tick['step_time'], 99)),
     }
-    if not is_tsid:
-        out['damped_time_s'] = float(damped.sum() * DT)
-        out['damped_at_tf'] = bool(damped[k_f])
-        out['limit_active_at_tf'] = bool(limits_on[k_f])
-        out['limit_active_time_s'] = float(limits_on.sum() * DT)
-    if is_tsid:
-        out['qp_failures'] = int(ctl.failures)
-        out['tsid_options'] = {'kp_posture': 0.0, **(tsid_options or {})}
-    if trace:
-        out['trace'] = {'t': np.arange(n + 1) * DT, 'e_p': e_p, 'e_Q': e_q, 'q': qs,
-                        'qd': qds, 'tau9': applied}
-    return out
 
 
 # ------------------------------------------------------------------ the sweep
@@ -237,7 +209,6 @@ def sample_configuration(rng, base_range=0.5, buffer_fraction=0.1):
 
 def make_problems(n, seed=0, base_range=0.5):
     """n seeded (start q, goal configuration, goal pose) problems."""
-    from ptc_controller.core.rotations import quaternion_from_matrix
     rng = np.random.default_rng(seed)
     model = true_model()
     problems = []
@@ -288,7 +259,7 @@ def run_sweep(n_starts=50, seed=0, t_s_values=T_S_VALUES, conditions=None, worke
     wall = time.perf_counter() - wall0
     settings = {'n_starts': n_starts, 'seed': seed, 't_s_values': list(map(float, t_s_values)),
                 'conditions': {c: CONDITIONS[c] for c in conditions}, 'after_s': after_s,
-                'base_range_m': base_range, 'workers': workers, 'dt_s': DT,
+                'base_range_m': base_range, 'workers': workers, 'dt_s': PERIOD_S,
                 'torque_limit_nm': TORQUE_LIMIT_NM, 'runs': len(tasks), 'wall_s': wall,
                 'in_process': 'World + PredefinedTimeController stepped directly, no ROS'}
     return {'settings': settings, 'problems': problems, 'runs': runs,

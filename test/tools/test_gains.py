@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import yaml
 
+from ptc_controller.tools import gain_cli
 from ptc_controller.tools import gain_derivation as G
 from ptc_controller.core.gains import load_gain_set, load_gains
 from ptc_controller.core.super_twisting import SuperTwisting
@@ -150,7 +151,7 @@ def test_derive_from_run_is_self_consistent():
 
 
 def test_cli_writes_a_loadable_gain_set(tmp_path, capsys):
-    rc = G.main(['--L', '1', '2', '3', '4', '5', '6', '--M', '10', '--margin', '1.2',
+    rc = gain_cli.main(['--L', '1', '2', '3', '4', '5', '6', '--M', '10', '--margin', '1.2',
                  '--b-min', '0.8', '--name', 'unit', '--out-dir', str(tmp_path)])
     assert rc == 0
     path = tmp_path / 'gains_unit.yaml'
