@@ -23,13 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_controller.core.robot import ACTUATOR_NAMES, ARM_JOINT_NAMES, TORQUE_LIMIT_NM
 from ptc_msgs_py import topics as T
 
 FIGURES = ('fig2_task_errors.png', 'fig3_task_inputs.png', 'fig4_sliding_surfaces.png',
            'fig5_torques.png', 'fig6_joint_limits.png')
-ARM = tuple(f'arm_joint_{i}' for i in range(1, 6))
-ACTUATORS = ('wheel_fl', 'wheel_fr', 'wheel_bl', 'wheel_br') + ARM
-CLAMP_NM = 20.0
+ARM = ARM_JOINT_NAMES
+ACTUATORS = ACTUATOR_NAMES
+CLAMP_NM = TORQUE_LIMIT_NM
 # Fallbacks when the URDF cannot be read (the values of urdf/youbot.urdf)
 RATED_NM = dict(zip(ARM, (9.5, 9.5, 6.0, 2.0, 1.0)))
 ARM_LIMITS = dict(zip(ARM, ((0.0, 5.8992), (0.0, 2.7053), (-5.1836, 0.0), (0.0, 3.5779),

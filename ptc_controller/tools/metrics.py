@@ -7,10 +7,12 @@ import math
 
 import numpy as np
 
+from ptc_controller.core.robot import TORQUE_LIMIT_NM
+
 POSITION_BOUND_M = 1e-3
 ORIENTATION_BOUND = 1e-3
 AFTER_WINDOW_S = 2.0
-PAPER_TORQUE_LIMIT_NM = 20.0
+SPEED_LIMIT_RAD_S = math.pi / 2  # the arm joints' rated speed the runs are reported against
 
 
 def vector_series(messages, field):
@@ -223,7 +225,7 @@ def summary_lines(m):
         f"{fmt('e_p_max_after_m', 1e3, ' mm')}, orientation {fmt('e_Q_max_after')}",
         f"settled (1 mm / 1e-3) {fmt('settle_time_s', unit=' s')} after t_i",
         f"peak applied actuator torque {fmt('peak_torque_nm', unit=' Nm')} "
-        f"(paper limit {PAPER_TORQUE_LIMIT_NM:g} Nm), clamped {fmt('clamped_time_s', unit=' s')}",
+        f"(paper limit {TORQUE_LIMIT_NM:g} Nm), clamped {fmt('clamped_time_s', unit=' s')}",
         f"peak arm joint speed {fmt('peak_arm_joint_speed_rad_s', unit=' rad/s')} "
         f"(limit {fmt('arm_speed_limit_rad_s', unit=' rad/s')}); joint-limit activations "
         f"{m.get('limit_activations', 'n/a')}; hard limit crossed: {m.get('hard_limit_crossed', 'n/a')}",

@@ -70,7 +70,7 @@ and ``failures`` counts it.
 
 Requires the optional ``tsid`` package (``make tsid``); importing this module does not.
 """
-from __future__ import annotations
+from __future__ import annotations  # float | None in signatures
 
 import collections
 import math
@@ -79,14 +79,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ptc_controller.core import actuation
+from ptc_controller.core import actuation, paths
+from ptc_controller.core.robot import (BASE_JOINT_NAMES, EE_FRAME, JOINT_NAMES,  # noqa: F401
+                                       PERIOD_S, TORQUE_LIMIT_NM)
 
-from ptc_controller.core import paths
-
-JOINT_NAMES = ('base_x', 'base_y', 'base_yaw', 'arm_joint_1', 'arm_joint_2', 'arm_joint_3',
-               'arm_joint_4', 'arm_joint_5')
-EE_FRAME = 'end_effector'
-N_BASE = 3
+N_BASE = len(BASE_JOINT_NAMES)
 TRAJECTORIES = ('constant', 'minjerk')
 _UNBOUNDED = 1e10  # TSID's own "no bound" value
 
@@ -121,14 +118,14 @@ class TsidReach:
     :func:`ptc_controller.core.actuation.actuators_from_generalized`.
     """
 
-    def __init__(self, urdf_path=None, dt: float = 0.002, kp: float = 100.0,
-                 kd: float | None = None, torque_limit: float = 20.0,
+    def __init__(self, urdf_path=None, dt: float = PERIOD_S, kp: float = 100.0,
+                 kd: float | None = None, torque_limit: float = TORQUE_LIMIT_NM,
                  trajectory: str = 'constant', t_s: float = 4.0, w_ee: float = 1.0,
                  kp_posture: float = 1.0, kd_posture: float | None = None,
                  w_posture: float = 1e-3, arm_acceleration_limit: float = 10.0,
                  base_force_share: float = 0.5, arm_torque_limits=None,
                  bound_base_velocity: bool = False, timing_window: int = 100_000):
-        import pinocchio as pin
+        import pinocchio as pin  # deferred: tsid is optional (make tsid); pin comes with it
         import tsid
         self._pin = pin
         self._tsid = tsid
@@ -145,6 +142,41 @@ class TsidReach:
         self.kd_posture = 2.0 * math.sqrt(self.kp_posture) if kd_posture is None \
             else float(kd_posture)
 
+        self._load_robot()
+        self._add_motion_tasks(w_ee, w_posture)
+        self._add_bounds(arm_acceleration_limit, bound_base_velocity)
+        self._add_actuation_bounds(base_force_share, arm_torque_limits)
+        self.solver = tsid.SolverHQuadProgFast('eiquadprog-fast')
+        self.solver.resize(self.formulation.nVar, self.formulation.nEq, self.formulation.nIn)
+        self._init_state(timing_window)
+
+    def _init_state(self, timing_window):
+        """References, goal and timing state before the first tick."""
+        tsid, nv = self._tsid, self.robot.nv
+        self._ee_sample = tsid.TrajectorySample(12, 6)
+        self._ref_value = np.zeros(12)
+        self._ref_vel = np.zeros(6)
+        self._ref_acc = np.zeros(6)
+        self._posture_sample = tsid.TrajectorySample(nv, nv)
+        self._posture_set = False
+        self._hold_set = False
+        self._goal = None            # (t_goal, p_goal, R_goal)
+        # minjerk: (p0, R0, w = log3(R0^T R_goal), p_goal - p0, R0 w)
+        self._start = None
+        self._goal_applied = False
+        self._tau = np.zeros(nv)
+        self.last_status = 0
+        self.failures = 0
+        self.ticks = 0
+        self.last_step_time_s = float('nan')
+        self.last_solve_time_s = float('nan')
+        self.step_times_s = collections.deque(maxlen=int(timing_window))
+        self.solve_times_s = collections.deque(maxlen=int(timing_window))
+        self.last_qdd = np.zeros(nv)
+
+    def _load_robot(self):
+        """tsid.RobotWrapper on the URDF, checked against the project's joint order."""
+        tsid = self._tsid
         robot = tsid.RobotWrapper(str(self.urdf_path), [str(self.urdf_path.parent)], False)
         model = robot.model()
         names = tuple(model.names[1:])
@@ -157,8 +189,10 @@ class TsidReach:
         self.robot = robot
         self.model = model
         self.ee_frame_id = model.getFrameId(EE_FRAME)
-        nv = robot.nv
 
+    def _add_motion_tasks(self, w_ee, w_posture):
+        """The formulation and its priority-1 tasks: the end effector, the posture."""
+        pin, tsid, robot, model, nv = self._pin, self._tsid, self.robot, self.model, self.robot.nv
         self.formulation = formulation = tsid.InverseDynamicsFormulationAccForce(
             'ptc-tsid', robot, False)
         q0 = pin.neutral(model)
@@ -181,6 +215,10 @@ class TsidReach:
         self.posture_task.setKd(np.full(nv, self.kd_posture))
         formulation.addMotionTask(self.posture_task, float(w_posture), 1, 0.0)
 
+    def _add_bounds(self, arm_acceleration_limit, bound_base_velocity):
+        """Priority 0: joint position / velocity bounds (the arm at its URDF limits)."""
+        tsid, robot, model, nv = self._tsid, self.robot, self.model, self.robot.nv
+        formulation = self.formulation
         # priority 0: joint position / velocity bounds (arm at its URDF limits)
         self.bounds_task = tsid.TaskJointPosVelAccBounds('joint-bounds', robot, self.dt, False)
         q_lo = np.full(nv, -_UNBOUNDED)
@@ -202,6 +240,9 @@ class TsidReach:
         self.position_lower, self.position_upper = q_lo, q_hi
         self.velocity_max = v_max
 
+    def _add_actuation_bounds(self, base_force_share, arm_torque_limits):
+        """Priority 0: the bounds on the generalized forces (module docstring)."""
+        tsid, robot, formulation = self._tsid, self.robot, self.formulation
         # priority 0: actuation bounds on the generalized forces
         self.tau_max = generalized_force_bounds(self.torque_limit, base_force_share)
         if arm_torque_limits is not None:
@@ -212,30 +253,6 @@ class TsidReach:
         self.actuation_task = tsid.TaskActuationBounds('actuation-bounds', robot)
         self.actuation_task.setBounds(-self.tau_max, self.tau_max)
         formulation.addActuationTask(self.actuation_task, 1.0, 0, 0.0)
-
-        self.solver = tsid.SolverHQuadProgFast('eiquadprog-fast')
-        self.solver.resize(formulation.nVar, formulation.nEq, formulation.nIn)
-
-        self._ee_sample = tsid.TrajectorySample(12, 6)
-        self._ref_value = np.zeros(12)
-        self._ref_vel = np.zeros(6)
-        self._ref_acc = np.zeros(6)
-        self._posture_sample = tsid.TrajectorySample(nv, nv)
-        self._posture_set = False
-        self._hold_set = False
-        self._goal = None            # (t_goal, p_goal, R_goal)
-        # minjerk: (p0, R0, w = log3(R0^T R_goal), p_goal - p0, R0 w)
-        self._start = None
-        self._goal_applied = False
-        self._tau = np.zeros(nv)
-        self.last_status = 0
-        self.failures = 0
-        self.ticks = 0
-        self.last_step_time_s = float('nan')
-        self.last_solve_time_s = float('nan')
-        self.step_times_s = collections.deque(maxlen=int(timing_window))
-        self.solve_times_s = collections.deque(maxlen=int(timing_window))
-        self.last_qdd = np.zeros(nv)
 
     # ------------------------------------------------------------------ references
     def _set_ee_reference(self, p, R, v=None, w=None, a=None, alpha=None):

@@ -17,12 +17,13 @@ import numpy as np
 import pytest
 
 from ptc_controller.core import actuation
+from ptc_controller.core.robot import TORQUE_LIMIT_NM
 
 from ptc_controller.core import paths
 from ptc_controller.tools.peer_tsid import generalized_force_bounds, min_jerk
 
 DT = 0.002
-TORQUE_LIMIT = 20.0
+TORQUE_LIMIT = TORQUE_LIMIT_NM
 
 
 # ---------------------------------------------------------------------- no TSID needed

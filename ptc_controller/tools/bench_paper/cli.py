@@ -1,0 +1,120 @@
+"""``ptc bench paper``'s command line: which parts run, the output directory, results.json."""
+import argparse
+import datetime
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+from ptc_controller.core.robot import TORQUE_LIMIT_NM
+from ptc_controller.tools import sweep as S
+from ptc_controller.tools.bench_paper.figures import peer_figure, sweep_figure
+from ptc_controller.tools.bench_paper.format import clean
+from ptc_controller.tools.bench_paper.report import write_report
+from ptc_controller.tools.bench_paper.runs import (COMMAND, RUNS, T_S, case3_sag, gains_check,
+                                                  peer_runs, run_ros)
+from ptc_controller.tools.metrics import ORIENTATION_BOUND, POSITION_BOUND_M
+from ptc_controller.tools.revision import git_dirty, git_revision
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(prog=COMMAND, description=sys.modules[__package__].__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--out', type=Path, required=True, help='output directory')
+    ap.add_argument('--runs', nargs='*', default=list(RUNS), choices=list(RUNS),
+                    help='Section 5 runs through ROS (default all five)')
+    ap.add_argument('--starts', type=int, default=50, help='sweep: random problems (default 50)')
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--t-s', type=float, nargs='+', default=None,
+                    help='sweep t_s values (default 1 2 4 8)')
+    ap.add_argument('--conditions', nargs='+', default=None,
+                    help='sweep conditions (default: nominal uncertain_derived; also '
+                         'uncertain_paper)')
+    ap.add_argument('--sweep-after', type=float, default=1.0,
+                    help='sweep: seconds simulated after t_f (default 1)')
+    ap.add_argument('--workers', type=int, default=2, help='sweep worker processes (default 2)')
+    ap.add_argument('--no-sweep', action='store_true')
+    ap.add_argument('--no-peer', action='store_true')
+    ap.add_argument('--no-gains-check', action='store_true')
+    ap.add_argument('--report-only', action='store_true',
+                    help='re-write report.md and headline.md from DIR/results.json (no runs)')
+    return ap.parse_args(argv)
+
+
+def run_parts(a, out, results, timed):
+    """The ROS runs, the gain check, the sweep and the peer into ``results``; the figures."""
+    if a.runs:
+        results['cases'] = timed('ros_runs', run_ros, a.runs, out)
+    if not a.no_gains_check:
+        results['gains'] = timed('gains_check', gains_check)
+        results['case3_sag'] = timed('sag', case3_sag)
+    figures = {}
+    if not a.no_sweep:
+        print(f'[sweep] {a.starts} problems x t_s x conditions, {a.workers} worker(s) ...')
+        sw = timed('sweep', S.run_sweep, a.starts, a.seed, a.t_s or S.T_S_VALUES,
+                   a.conditions, a.workers, a.sweep_after)
+        results['sweep'] = sw
+        p = sweep_figure(sw, out)
+        if p:
+            figures['sweep'] = p.name
+        (out / 'sweep_runs.json').write_text(json.dumps(clean(sw), indent=1))
+        print(f'[sweep] {sw["settings"]["runs"]} runs in {sw["settings"]["wall_s"]:.0f} s')
+    if not a.no_peer:
+        results['peer_tsid'] = timed('peer', peer_runs)
+        p = timed('peer_figure', peer_figure, out)
+        if p:
+            figures['peer'] = p.name
+    return figures
+
+
+def main(argv=None):
+    a = parse_args(sys.argv[1:] if argv is None else argv)
+    out = a.out
+    if a.report_only:
+        report = write_report(json.loads((out / 'results.json').read_text()), out)
+        print(f'ptc bench paper: re-wrote {report} and {out / "headline.md"} from '
+              f'{out / "results.json"}')
+        return 0
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    phase = {}
+    results = {'meta': {}, 'cases': {}}
+
+    def timed(name, fn, *args, **kw):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kw)
+        finally:
+            phase[name] = time.perf_counter() - t0
+
+    figures = run_parts(a, out, results, timed)
+    results['figures'] = figures
+    results['meta'] = {
+        'command': f'{COMMAND} ' + ' '.join(sys.argv[1:] if argv is None else argv),
+        'git_revision': git_revision(), 'git_dirty': git_dirty(),
+        'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
+        'machine': f'{platform.machine()}, {platform.python_implementation()} '
+                   f'{platform.python_version()}',
+        'wall_s': time.perf_counter() - wall0, 'phase_wall_s': phase,
+        't_s': T_S, 'targets': {'position_m': POSITION_BOUND_M, 'orientation': ORIENTATION_BOUND,
+                                'torque_nm': TORQUE_LIMIT_NM},
+    }
+    if 'sweep' in results:   # results.json keeps the summary; the runs are in sweep_runs.json
+        sw = results['sweep']
+        results['sweep'] = {'settings': sw['settings'], 'summary': sw['summary'],
+                            'runs_file': 'sweep_runs.json'}
+    results = clean(results)
+    (out / 'results.json').write_text(json.dumps(results, indent=1))
+    report = write_report(results, out)
+    print(f'ptc bench paper: wrote {out / "results.json"}, {report}, {out / "headline.md"} '
+          f'({results["meta"]["wall_s"]:.0f} s)')
+    failed = [n for n, m in results['cases'].items() if 'error' in m]
+    if failed:
+        print(f'ptc bench paper: runs failed: {failed}', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

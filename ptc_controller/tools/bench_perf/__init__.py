@@ -1,0 +1,45 @@
+"""``ptc bench perf --out DIR``: what the stack costs and how well it keeps time on this machine.
+
+Everything is measured in one run, side by side, so ratios are meaningful on a shared machine
+(timings alone are noisy: other processes run on the same 2 cores). Sections:
+
+1. **Controller step** (in process, no ROS): the states of a simulated closed-loop run of
+   Table 1's case 1 and case 3 (PyBullet world + our stc controller, the demo's settings) are
+   replayed through fresh ``stc`` and ``pd`` controllers and through TSID's step
+   (:class:`ptc_controller.tools.peer_tsid.TsidReach`, same URDF, same end-effector task with a
+   min-jerk reference over t_s, posture task, bounds) -- interleaved in blocks of 250 ticks,
+   so all three see the same machine load. Wall time per step (``time.perf_counter_ns``
+   around the call) and thread CPU time (``time.thread_time_ns``: excludes time the thread
+   was preempted); the parts model / tasks / hierarchy / mapping from
+   ``StepResult.timings``; at least ``--ticks`` ticks per controller. The same with the CPU
+   caches evicted before each step (what a node sees between ticks). Diagnostics = filling the node's 10 diagnostic messages
+   (``node.Diagnostics.fill``) and publishing them (``send``, no subscriber).
+2. **Simulator step** (in process): ``SimNode`` on a real rclpy node replays the recorded
+   commands: command callback (validation), step (eq. 26 mapping + PyBullet + state read) and
+   publishing the tick's topics.
+3. **Real time over DDS** (``--realtime-duration`` s, 60): ``ptc record``, ``ptc sim --realtime``
+   and ``ptc controller`` as separate processes on an isolated localhost domain (case 1, goals
+   alternating between Table 1's goal and the start pose every ``--goal-period`` s). The sim and
+   the controller run with ``--stats FILE`` (monotonic-clock instrumentation written at exit);
+   their records are joined per state: the sim's publish time of state k, the controller's
+   receive and command-publish times for the state with k's stamp, and the sim's arrival time of
+   that command (the n-th command the controller published is the n-th the sim received:
+   reliable, in-order, one writer). CPU per node from ``/proc/<pid>/stat`` over the window.
+4. **Lockstep** (case 1, sim ``--duration``): simulated seconds per wall second for the demo's
+   configuration and variants that remove one cost at a time (no recorder, decimated
+   diagnostics, neither), with the per-tick round trip split the same way.
+
+Writes ``DIR/results.json`` and ``DIR/report.md``; ``--baseline FILE`` (an earlier
+results.json) adds a before/after column to the report.
+
+Modules: ``cli`` (options, main), ``steps`` (sections 1-2, in process), ``dds_runs`` (sections
+3-4, the node stack of ``tools.stack``), ``analysis`` (joining and analysing the nodes'
+``--stats`` records), ``stats`` (distributions), ``report`` (targets, report.md).
+"""
+from ptc_controller.tools.bench_perf.analysis import (analyse_lockstep, analyse_realtime,  # noqa: F401
+                                                      join_ticks)
+from ptc_controller.tools.bench_perf.cli import main, parse_args  # noqa: F401
+from ptc_controller.tools.bench_perf.dds_runs import run_lockstep, run_realtime  # noqa: F401
+from ptc_controller.tools.bench_perf.report import evaluate_targets, write_report  # noqa: F401
+from ptc_controller.tools.bench_perf.stats import (cpu_seconds, distribution, histogram,  # noqa: F401
+                                                   ratio, summary)
