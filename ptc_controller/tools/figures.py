@@ -23,7 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_controller.core import paths
 from ptc_controller.core.robot import ACTUATOR_NAMES, ARM_JOINT_NAMES, TORQUE_LIMIT_NM
+from ptc_msgs_py import bag
 from ptc_msgs_py import topics as T
 
 FIGURES = ('fig2_task_errors.png', 'fig3_task_inputs.png', 'fig4_sliding_surfaces.png',
@@ -52,7 +54,6 @@ class Run:
     """The series the figures need, with time relative to t_i."""
 
     def __init__(self, path):
-        from ptc_msgs_py import bag
         self.path = Path(path)
         data = bag.read_topics_any(self.path, TOPICS)
         self.meta = bag.read_metadata(self.path).get('ptc', {})
@@ -111,7 +112,6 @@ def _urdf_limits():
     """Rated efforts and position limits of the arm joints from the installed URDF."""
     rated, limits = dict(RATED_NM), dict(ARM_LIMITS)
     try:
-        from ptc_controller.core import paths
         root = ET.parse(paths.urdf_path()).getroot()
     except Exception:  # no installed URDF: the documented values
         return rated, limits
@@ -127,7 +127,7 @@ def _urdf_limits():
 # -- drawing helpers ---------------------------------------------------------------------------
 
 def _figure(rows, cols, height=2.6, width=11.0, sharex=True):
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # deferred: matplotlib, optional
     fig = Figure(figsize=(width, height * rows + 0.6), layout='constrained')
     axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False)
     return fig, axes
@@ -260,7 +260,7 @@ def fig4_sliding_surfaces(run, out_dir):
 
 
 def _figure_legend(fig, entries):
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # deferred: matplotlib, optional
     from matplotlib.patches import Patch
     handles = [Patch(color=style['color'], alpha=style.get('alpha', 1.0)) if style.pop('patch', False)
                else Line2D([], [], **style) for style in (dict(e[1]) for e in entries)]

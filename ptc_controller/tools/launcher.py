@@ -14,6 +14,8 @@ import threading
 import time
 from pathlib import Path
 
+from ptc_msgs_py.topics import message_class, qos
+
 PTC = str(Path(sys.prefix) / 'bin' / 'ptc')  # the installed command, as users run it
 
 
@@ -31,7 +33,7 @@ def isolate_environment(domain_id: int) -> None:
     os.environ['PYTHONUNBUFFERED'] = '1'
     # Deep Fast DDS shared-memory queues for every node of the run: a 500 Hz burst of
     # ~16 topics otherwise overflows the default port queue on the publisher side too.
-    from ptc_msgs_py.recorder import use_deep_dds_queues
+    from ptc_msgs_py.recorder import use_deep_dds_queues  # deferred: the recorder imports rclpy
     use_deep_dds_queues()
     prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     if sys.prefix not in prefixes:
@@ -109,7 +111,7 @@ class TopicProbe:
     """
 
     def __init__(self, name='ptc_probe'):
-        import rclpy
+        import rclpy  # deferred: rclpy, only for the tools that watch topics
         from rclpy.executors import SingleThreadedExecutor
         self._rclpy = rclpy
         self.context = rclpy.Context()
@@ -130,7 +132,6 @@ class TopicProbe:
                 break
 
     def subscribe(self, topic, keep='all'):
-        from ptc_msgs_py.topics import message_class, qos
         name = topic.name
         self.messages.setdefault(name, [])
         self.counts.setdefault(name, 0)
@@ -161,7 +162,6 @@ class TopicProbe:
         return self.received(name)
 
     def publisher(self, topic):
-        from ptc_msgs_py.topics import message_class, qos
         return self.node.create_publisher(message_class(topic.type), topic.name, qos(topic))
 
     def close(self):

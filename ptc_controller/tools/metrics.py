@@ -7,7 +7,10 @@ import math
 
 import numpy as np
 
+from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import TORQUE_LIMIT_NM
+from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
+from ptc_msgs_py.bag import read_topics
 
 POSITION_BOUND_M = 1e-3
 ORIENTATION_BOUND = 1e-3
@@ -165,7 +168,6 @@ def goal_metrics(topics, model, t_i, t_f):
     which is relative to the controller's current goal (after a safety stop it holds a new
     pose, and its error is zero by definition). Keys goal_e_p_tf_m, goal_e_Q_tf,
     goal_e_p_max_after_m, goal_e_Q_max_after, goal_settle_time_s."""
-    from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
     goals = topics.get('/goal_pose', [])
     t, q = vector_series(topics.get('/joint_states', []), 'position')
     if not goals or not len(t) or not (math.isfinite(t_f) and math.isfinite(t_i)):
@@ -195,9 +197,7 @@ def goal_metrics(topics, model, t_i, t_f):
 
 def run_metrics(path, model=None):
     """All metrics of the recording at ``path`` (a dict of plain floats/lists)."""
-    from ptc_msgs_py.bag import read_topics
     if model is None:
-        from ptc_controller.core.model import RobotModel
         model = RobotModel()
     topics = read_topics(path)
     t_i, t_f = goal_window(topics)
