@@ -23,13 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_controller.core import paths
+from ptc_controller.core.robot import ACTUATOR_NAMES, ARM_JOINT_NAMES, TORQUE_LIMIT_NM
+from ptc_msgs_py import bag
 from ptc_msgs_py import topics as T
 
 FIGURES = ('fig2_task_errors.png', 'fig3_task_inputs.png', 'fig4_sliding_surfaces.png',
            'fig5_torques.png', 'fig6_joint_limits.png')
-ARM = tuple(f'arm_joint_{i}' for i in range(1, 6))
-ACTUATORS = ('wheel_fl', 'wheel_fr', 'wheel_bl', 'wheel_br') + ARM
-CLAMP_NM = 20.0
+ARM = ARM_JOINT_NAMES
+ACTUATORS = ACTUATOR_NAMES
+CLAMP_NM = TORQUE_LIMIT_NM
 # Fallbacks when the URDF cannot be read (the values of urdf/youbot.urdf)
 RATED_NM = dict(zip(ARM, (9.5, 9.5, 6.0, 2.0, 1.0)))
 ARM_LIMITS = dict(zip(ARM, ((0.0, 5.8992), (0.0, 2.7053), (-5.1836, 0.0), (0.0, 3.5779),
@@ -51,7 +54,6 @@ class Run:
     """The series the figures need, with time relative to t_i."""
 
     def __init__(self, path):
-        from ptc_msgs_py import bag
         self.path = Path(path)
         data = bag.read_topics_any(self.path, TOPICS)
         self.meta = bag.read_metadata(self.path).get('ptc', {})
@@ -110,7 +112,6 @@ def _urdf_limits():
     """Rated efforts and position limits of the arm joints from the installed URDF."""
     rated, limits = dict(RATED_NM), dict(ARM_LIMITS)
     try:
-        from ptc_controller.core import paths
         root = ET.parse(paths.urdf_path()).getroot()
     except Exception:  # no installed URDF: the documented values
         return rated, limits
@@ -126,7 +127,7 @@ def _urdf_limits():
 # -- drawing helpers ---------------------------------------------------------------------------
 
 def _figure(rows, cols, height=2.6, width=11.0, sharex=True):
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # deferred: matplotlib, optional
     fig = Figure(figsize=(width, height * rows + 0.6), layout='constrained')
     axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False)
     return fig, axes
@@ -259,7 +260,7 @@ def fig4_sliding_surfaces(run, out_dir):
 
 
 def _figure_legend(fig, entries):
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # deferred: matplotlib, optional
     from matplotlib.patches import Patch
     handles = [Patch(color=style['color'], alpha=style.get('alpha', 1.0)) if style.pop('patch', False)
                else Line2D([], [], **style) for style in (dict(e[1]) for e in entries)]

@@ -7,10 +7,15 @@ import math
 
 import numpy as np
 
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import TORQUE_LIMIT_NM
+from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
+from ptc_msgs_py.bag import read_topics
+
 POSITION_BOUND_M = 1e-3
 ORIENTATION_BOUND = 1e-3
 AFTER_WINDOW_S = 2.0
-PAPER_TORQUE_LIMIT_NM = 20.0
+SPEED_LIMIT_RAD_S = math.pi / 2  # the arm joints' rated speed the runs are reported against
 
 
 def vector_series(messages, field):
@@ -163,7 +168,6 @@ def goal_metrics(topics, model, t_i, t_f):
     which is relative to the controller's current goal (after a safety stop it holds a new
     pose, and its error is zero by definition). Keys goal_e_p_tf_m, goal_e_Q_tf,
     goal_e_p_max_after_m, goal_e_Q_max_after, goal_settle_time_s."""
-    from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
     goals = topics.get('/goal_pose', [])
     t, q = vector_series(topics.get('/joint_states', []), 'position')
     if not goals or not len(t) or not (math.isfinite(t_f) and math.isfinite(t_i)):
@@ -193,9 +197,7 @@ def goal_metrics(topics, model, t_i, t_f):
 
 def run_metrics(path, model=None):
     """All metrics of the recording at ``path`` (a dict of plain floats/lists)."""
-    from ptc_msgs_py.bag import read_topics
     if model is None:
-        from ptc_controller.core.model import RobotModel
         model = RobotModel()
     topics = read_topics(path)
     t_i, t_f = goal_window(topics)
@@ -223,7 +225,7 @@ def summary_lines(m):
         f"{fmt('e_p_max_after_m', 1e3, ' mm')}, orientation {fmt('e_Q_max_after')}",
         f"settled (1 mm / 1e-3) {fmt('settle_time_s', unit=' s')} after t_i",
         f"peak applied actuator torque {fmt('peak_torque_nm', unit=' Nm')} "
-        f"(paper limit {PAPER_TORQUE_LIMIT_NM:g} Nm), clamped {fmt('clamped_time_s', unit=' s')}",
+        f"(paper limit {TORQUE_LIMIT_NM:g} Nm), clamped {fmt('clamped_time_s', unit=' s')}",
         f"peak arm joint speed {fmt('peak_arm_joint_speed_rad_s', unit=' rad/s')} "
         f"(limit {fmt('arm_speed_limit_rad_s', unit=' rad/s')}); joint-limit activations "
         f"{m.get('limit_activations', 'n/a')}; hard limit crossed: {m.get('hard_limit_crossed', 'n/a')}",
