@@ -1,4 +1,4 @@
-"""The youBot rigid-body model (Pinocchio), loaded from the one URDF. No rclpy.
+"""The youBot rigid-body model (Pinocchio) loaded from the one URDF: the terms of every tick.
 
 Generalized coordinates (paper eq. 25): q = (base_x, base_y, base_yaw, arm_joint_1..5), an
 8-vector; the equations of motion are A(q) qdd + b(q, qd) = tau (paper eq. 10), computed with
@@ -73,6 +73,7 @@ class RobotModel:
         self._lower_idx = np.tril_indices(self.nv, -1)
         self._upper_idx = (self._lower_idx[1], self._lower_idx[0])
         self._symmetrize = not self._crba_fills_full_matrix()
+        self._zero = np.zeros(self.nv)
 
     def _crba_fills_full_matrix(self) -> bool:
         """Pinocchio >= 3 fills both triangles; older versions only the upper one."""
@@ -88,16 +89,23 @@ class RobotModel:
 
     # ---------------------------------------------------------------- the hot path
     def compute(self, q, qd) -> ModelTerms:
-        """One controller tick's model terms in four Pinocchio calls: computeAllTerms (CRBA,
-        RNEA at qdd = 0, joint Jacobians, bias accelerations), the EE placement, its Jacobian
-        and its classical bias acceleration (= Jdot qd)."""
+        """One controller tick's model terms in the fewest, cheapest Pinocchio calls: forward
+        kinematics with qdd = 0 (placements, velocities and the accelerations of the classical
+        drift J' qd), CRBA, RNEA at qdd = 0, the joint Jacobians, then the EE placement, its
+        Jacobian and its classical acceleration (= J' qd). computeAllTerms would also compute
+        terms no tick uses (centre of mass, its Jacobian, energies); results agree with it to
+        rounding (~1e-15)."""
         model, data, fid = self.model, self.data, self.ee_frame_id
-        pin.computeAllTerms(model, data, q, qd)
+        pin.forwardKinematics(model, data, q, qd, self._zero)
+        A = pin.crba(model, data, q)
+        if self._symmetrize:
+            A = self._full(A)
+        b = pin.nonLinearEffects(model, data, q, qd)
+        pin.computeJointJacobians(model, data, q)
         placement = pin.updateFramePlacement(model, data, fid)
-        jac = pin.getFrameJacobian(model, data, fid, _LWA)
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
-        return ModelTerms(self._full(data.M), data.nle.copy(), placement.translation.copy(),
-                          placement.rotation.copy(), jac, acc.vector)
+        return ModelTerms(A, b, placement.translation.copy(), placement.rotation,
+                          pin.getFrameJacobian(model, data, fid, _LWA),
+                          pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector)
 
     # ---------------------------------------------------------------- conveniences
     def mass_matrix(self, q) -> np.ndarray:

@@ -21,44 +21,35 @@ smoothstep 10 s^3 - 15 s^4 + 6 s^5 (C2) to 1 at a depth w = ramp_fraction * beta
 buffer, and 1 from there to the hard limit. The two buffers of a joint never overlap (beta
 is 10 % of the range), so each joint has at most one active side and one activation a_j.
 
-The hierarchy is then evaluated as the activation-weighted combination over the active-set
-combinations (Mansard, Khatib & Kheddar 2009, "continuous inverse"): with T the joints in
-transition (0 < a_j < 1) and F the fully active ones (a_j = 1),
-
-    tau = sum_{P subset T} w_P tau(F u P),   w_P = prod_{j in P} a_j prod_{j in T \\ P} (1 - a_j),
-
-where tau(S) is the ordinary strict hierarchy with the rows S at level 1. Every tau(S) is
-continuous in the state and the weights are continuous in a, and a row whose activation
-reaches 0 only appears in terms of weight 0: the torque is continuous when a limit enters or
-leaves the active set. For a single joint in transition this is exactly Mansard's
-intermediate value: qdd_j = a_j qdd_j* + (1 - a_j) qdd_j(without the row). Cost: 2^|T|
-hierarchy solves while |T| joints are in transition (usually 0 or 1).
+Each row is handed to the hierarchy with its activation a_j (tasks/base.Level), and the
+hierarchy is evaluated as the activation-weighted combination over the active-set
+combinations (Mansard's continuous inverse, core/stack.py): the torque is continuous when a
+limit enters or leaves the active set; 2^|T| solves while |T| joints are in transition
+(usually 0 or 1).
 """
 import numpy as np
 
+from ptc_controller.core.tasks.base import (Level, Task, index_view, smoothstep5,
+                                            smoothstep5_scalar, unit_rows_t)
 
-def smoothstep5(s):
-    """Quintic smoothstep on [0, 1]: 0 and 1 with zero first and second derivatives."""
-    s = np.minimum(np.maximum(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
-
-
-def smoothstep5_scalar(s):
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+__all__ = ['JointLimits', 'smoothstep5', 'smoothstep5_scalar']
 
 
-class JointLimits:
+class JointLimits(Task):
     """Buffers, activations and desired accelerations for the limited (arm) joints.
 
     ``joint_index``: indices of the limited joints in q (the 5 arm joints); ``lower``/``upper``
     their hard limits. ``update(q, qd)`` fills, per limited joint, ``activation`` (a_j),
     ``target`` (qdd_j*), and ``side_activation`` (2 per joint: [lower, upper], the diagnostic
-    ordering arm_joint_1_lower, arm_joint_1_upper, arm_joint_2_lower, ...).
+    ordering arm_joint_1_lower, arm_joint_1_upper, arm_joint_2_lower, ...). As a task
+    (``compute``) it is the level of the unit rows e_j^T (J' = 0) with targets qdd_j* and
+    per-row activations a_j; ``nv`` (default: the largest index + 1) sizes the rows.
     """
 
+    name = 'joint_limits'
+
     def __init__(self, joint_index, lower, upper, buffer_fraction=0.1, ramp_fraction=0.5,
-                 kp=50.0, kd=40.0):
+                 kp=50.0, kd=40.0, nv=None):
         self.index = np.asarray(joint_index, dtype=int)
         self.lower = np.asarray(lower, dtype=float).copy()
         self.upper = np.asarray(upper, dtype=float).copy()
@@ -81,13 +72,18 @@ class JointLimits:
         self.target = np.zeros(n)
         self.side_activation = np.zeros(2 * n)
         self.any_active = False      # some a_j > 0 after the last update
-        # a contiguous index range is a slice (a view; no fancy-indexing copy per tick)
-        i0 = int(self.index[0]) if n else 0
-        contiguous = n and np.array_equal(self.index, np.arange(i0, i0 + n))
-        self._take = slice(i0, i0 + n) if contiguous else self.index
+        self._take = index_view(self.index)
+        nv = int(self.index.max()) + 1 if nv is None and n else (nv or 0)
+        self.jacobian_t = unit_rows_t(nv, self.index)
         self._edges = list(zip(self.q_lo.tolist(), self.q_hi.tolist()))
 
+    def compute(self, t, q, qd, terms):
+        """The joint-limit level of eq. 27-29: rows e_j^T, targets qdd_j*, activations a_j."""
+        self.update(q, qd)
+        return Level(self.jacobian_t, self.target, activation=self.activation)
+
     def update(self, q, qd):
+        """Activations and targets for the state (q, qd); returns self."""
         qj = q[self._take]
         # the usual case, every joint outside its buffers: floats, no array work
         if all(lo <= x <= hi for x, (lo, hi) in zip(qj.tolist(), self._edges)):

@@ -35,6 +35,7 @@ the same quantity from its Cholesky factor without forming A^-1).
 import numpy as np
 
 from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
+from ptc_controller.core.tasks.base import Level, Task
 
 
 def misprinted_eq31(Q, Q_d):
@@ -49,18 +50,22 @@ def task_drift(J, Jdot_qd, A, b):
     return Jdot_qd - J @ np.linalg.solve(L.T, np.linalg.solve(L, b))
 
 
-class PoseTask:
+class PoseTask(Task):
     """Eq. 30-32 for one goal; ``update(terms, qd)`` fills e, e_dot, J (6 x n), Jdot_qd (6,).
 
     ``terms`` is a model.ModelTerms (ee_position, ee_rotation, J LOCAL_WORLD_ALIGNED with
     linear rows first, Jdot_qd classical drift in world axes). Arrays are pre-allocated and
-    overwritten by every update.
+    overwritten by every update. As a task (``compute``) its level asks e_r'' = u_r, u_r given
+    by ``law.desired(t, e, e_dot)``; ``law.realised(achieved)`` gets back the task
+    acceleration the hierarchy's torque achieves in the model (anti-windup).
     """
 
+    name = 'pose'
     m = 6
 
-    def __init__(self, nv):
+    def __init__(self, nv, law=None):
         self.nv = nv
+        self.law = law
         self.e = np.zeros(6)
         self.e_dot = np.zeros(6)
         self.J = np.zeros((6, nv))
@@ -79,7 +84,18 @@ class PoseTask:
         self.goal_position[:] = position
         self.goal_quaternion = tuple((quat / norm).tolist())
 
+    def compute(self, t, q, qd, terms):
+        """The pose level of eq. 30-33: rows J_r, drift J_r' qd, target u_r."""
+        self.update(terms, qd)
+        return Level(self.J.T, self.law.desired(t, self.e, self.e_dot), drift=self.Jdot_qd)
+
+    def observe(self, report):
+        self.report = report
+        if self.law is not None:
+            self.law.realised(report.achieved())
+
     def update(self, terms, qd):
+        """e_r, e_r', J_r and J_r' qd (eq. 30-32) for the model terms and qd; returns self."""
         # The 3-vectors and 3x3 products are done on Python floats (a numpy call on a
         # 3-vector costs more than its arithmetic); numpy only for the 3 x n Jacobian rows.
         rows = terms.ee_rotation.tolist()

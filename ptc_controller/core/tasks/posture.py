@@ -23,7 +23,7 @@ q_ref ('posture_reference'): 'start' = the configuration at the start of each go
 (keep the arm's shape, let the base move; the default), or 'mid' = the middle of each arm
 joint's range.
 
-Release near singularities (controller.posture_weight): while the pose level is damped
+Release near singularities (``posture_weight``, the level's weight, tasks/base.Level): while the pose level is damped
 (smallest eigenvalue of J A^-1 N J^T below the damping threshold eps, e.g. case 3's start with
 the tool vertical) the posture level is faded out (weight 0 at eps, 1 at 2 eps, C2 in
 between; torque = blend of the solutions with and without the level, so it stays
@@ -37,13 +37,31 @@ case 3, reported).
 """
 import numpy as np
 
+from ptc_controller.core.tasks.base import (Level, Task, index_view, smoothstep5_scalar,
+                                            unit_rows_t)
+
 REFERENCES = ('start', 'mid')
 
 
-class Posture:
-    """Arm-joint posture targets for the lowest level; kp/kd scalars or one per arm joint."""
+def posture_weight(min_eig, eps):
+    """Posture-level weight: 1 when the pose level is regular (smallest eigenvalue of
+    J A^-1 N J^T >= 2 eps), 0 at or below the damping threshold eps, quintic in between."""
+    if eps <= 0.0:
+        return 1.0
+    return smoothstep5_scalar(min_eig / eps - 1.0)
 
-    def __init__(self, model, arm_index, kp, kd, reference='start'):
+
+class Posture(Task):
+    """Arm-joint posture targets for the lowest level; kp/kd scalars or one per arm joint.
+
+    ``released_by``: the task (the pose task) whose level's conditioning in the previous tick
+    sets this level's weight, ``posture_weight(min eigenvalue, eps)``; None: weight 1.
+    """
+
+    name = 'posture'
+
+    def __init__(self, model, arm_index, kp, kd, reference='start', released_by=None,
+                 eps=0.0):
         if reference not in REFERENCES:
             raise ValueError(f'posture reference must be one of {REFERENCES}, got {reference!r}')
         self.index = np.asarray(arm_index, dtype=int)
@@ -56,16 +74,25 @@ class Posture:
         self.q_ref = 0.5 * (model.lower[self.index] + model.upper[self.index])
         self.qdd = np.zeros(n)
         self._tmp = np.zeros(n)
-        i0 = int(self.index[0]) if n else 0   # a contiguous range is a slice (view, no copy)
-        contiguous = n and np.array_equal(self.index, np.arange(i0, i0 + n))
-        self._take = slice(i0, i0 + n) if contiguous else self.index
+        self._take = index_view(self.index)
+        self.jacobian_t = unit_rows_t(model.nv, self.index)
+        self.released_by, self.eps = released_by, float(eps)
 
     def capture(self, q):
         """A new goal window starts at configuration q ('start' reference only)."""
         if self.reference == 'start':
             self.q_ref[:] = q[self.index]
 
+    def compute(self, t, q, qd, terms):
+        """The posture level: rows e_j^T (J' = 0) of the arm joints, target qdd_arm*."""
+        weight = 1.0
+        report = None if self.released_by is None else self.released_by.report
+        if report is not None:
+            weight = posture_weight(report.min_eigenvalue, self.eps)
+        return Level(self.jacobian_t, self.update(q, qd), weight=weight)
+
     def update(self, q, qd):
+        """qdd_arm* = -K_p (q_arm - q_ref) - K_d qd_arm for the state (q, qd)."""
         np.subtract(q[self._take], self.q_ref, out=self._tmp)
         np.multiply(self.kp, self._tmp, out=self.qdd)
         np.multiply(self.kd, qd[self._take], out=self._tmp)

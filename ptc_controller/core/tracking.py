@@ -1,0 +1,86 @@
+"""The pose level's desired acceleration u_r: TBG references (eq. 2-4, Theorem 1) and eq. 6.
+
+``PredefinedTimeTracking`` is the ``law`` of tasks/pose.PoseTask. ``start(t_i)`` opens a TBG
+window [t_i, t_i + t_s] (and restarts the STC integrator); the initial errors e_1i, e_2i are
+captured from the next errors it is given (``capture``), extrapolated back to t_i when that
+is later: e_1i = e(t_k) - (t_k - t_i) e'(t_k), e_2i = e'(t_k). ``stop()`` leaves no window:
+the references are identically zero and eq. 6 regulates the error. Between ticks the
+integrator advances by the measured period (at most MAX_DT; PERIOD_S before any).
+Anti-windup (super_twisting.py): ``realised(achieved)`` hands the law u - u_achieved.
+"""
+import numpy as np
+
+from ptc_controller.core.robot import PERIOD_S
+from ptc_controller.core.super_twisting import PDLike, SuperTwisting
+from ptc_controller.core.tbg import TimeBaseGenerator
+
+MAX_DT = 0.05              # a longer gap (paused sim) does not wind the integrator up
+
+
+class PredefinedTimeTracking:
+    """``PredefinedTimeTracking(gains, kind='stc'|'pd', m=6)``: u_r for m task coordinates."""
+
+    def __init__(self, gains, kind='stc', m=6):
+        self.tbg = TimeBaseGenerator(gains.t_s, r=gains.tbg_degree)
+        if kind == 'stc':
+            self.law = SuperTwisting(m, gains.k_fr, gains.k1, gains.k2, gains.antiwindup_time)
+        else:
+            self.law = PDLike(m, gains.pd_kp, gains.pd_kd)
+        # [e_1i; e_2i] and the references [e^d; e^d'; e^d''] as rows of two buffers, so the
+        # TBG references are one (3 x 2) @ (2 x m) product per tick
+        self._initial = np.zeros((2, m))
+        self.e1i, self.e2i = self._initial
+        self._refs = np.zeros((3, m))
+        self.e1d, self.e2d, self.ff = self._refs
+        self._h = np.zeros((3, 2))                 # [[h1, h2], [h1', h2'], [h1'', h2'']]
+        self._h_flat = self._h.ravel()
+        self._deficit = np.zeros(m)
+        self.u = np.zeros(m)
+        self.window = False          # a TBG window has been started (t_i, t_f valid)
+        self.capture_pending = False  # e_1i, e_2i still to be captured
+        self.t_i = self.t_f = None
+        self._t_prev = None
+
+    def start(self, t):
+        """New TBG window [t, t + t_s]; returns t_f. Restarts the STC integrator."""
+        self.t_i = float(t)
+        self.tbg.restart(self.t_i)
+        self.t_f = self.tbg.t_f
+        self.window, self.capture_pending = True, True
+        self.law.reset()
+        return self.t_f
+
+    def stop(self):
+        """No window: references identically zero; the integrator restarts."""
+        self.window, self.capture_pending = False, False
+        self.t_i = self.t_f = None
+        for arr in (self.e1i, self.e2i, self.e1d, self.e2d, self.ff):
+            arr.fill(0.0)
+        self.law.reset()
+
+    def capture(self, t, e, e_dot):
+        """e_1i, e_2i from the errors at time t >= t_i (first order back to t_i)."""
+        lag = max(t - self.t_i, 0.0)
+        np.multiply(e_dot, -lag, out=self.e1i)
+        self.e1i += e                              # back to t_i (first order)
+        self.e2i[:] = e_dot
+        self.capture_pending = False
+
+    def desired(self, t, e, e_dot):
+        """u_r (eq. 6 or the PD-like law) at time t; a time before t_i evaluates the TBG at
+        t_i. The returned array is owned by the law (overwritten by the next call)."""
+        if self.capture_pending:
+            self.capture(t, e, e_dot)
+        if self.window:
+            # [e^d; e^d'; e^d''] = [[h1, h2], [h1', h2'], [h1'', h2'']] @ [e_1i; e_2i]
+            self._h_flat[:] = self.tbg.evaluate_scalar(max(t, self.t_i))
+            np.matmul(self._h, self._initial, out=self._refs)
+        dt = PERIOD_S if self._t_prev is None else min(max(t - self._t_prev, 0.0), MAX_DT)
+        self._t_prev = t
+        self.u = self.law.update(e, e_dot, self.e1d, self.e2d, self.ff, dt)
+        return self.u
+
+    def realised(self, achieved):
+        """Anti-windup (back-calculation): the part of u the hierarchy could not realise."""
+        np.subtract(self.u, achieved, out=self._deficit)
+        self.law.back_calculate(self._deficit)
