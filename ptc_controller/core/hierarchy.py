@@ -28,7 +28,7 @@ eigen-decomposition with 1/lambda replaced, for lambda below a threshold eps, by
 1/(lambda + eps (1 - lambda/eps)^2): equal to 1/lambda and with the same slope at
 lambda = eps (C1 switch-on), bounded by 4/(3 eps) as lambda -> 0. Above eps (every regular
 configuration of cases 1-2) the inverse is exact, so the damping is off there. eps = 1e-3
-(documented in params.Gains.damping_threshold) handles case 3's start, where the tool axis is
+(documented in gains.Gains.damping_threshold) handles case 3's start, where the tool axis is
 vertical and arm_joint_1, arm_joint_5 and base_yaw are parallel.
 
 Cost (the step runs at 500 Hz in Python; every numpy call costs ~1 us of overhead).
@@ -45,7 +45,12 @@ directly (the same routines ``np.linalg`` wraps, without its per-call checks).
 """
 import numpy as np
 
-try:  # the gufuncs behind np.linalg.{cholesky, solve, eigh}: same LAPACK, less overhead
+# The gufuncs behind np.linalg.{cholesky, solve, eigh}: the same LAPACK calls (bit-identical
+# results) without np.linalg's per-call checks and wrapping. numpy has no public way to call
+# them; measured (/work/wt-core-umath.py: 5000 controller steps on case-1 states, same
+# process, interleaved, median of 7): the public np.linalg calls make the step 1.23x slower
+# (~209 -> ~257 us on a loaded machine). Falls back to the public calls if numpy moves them.
+try:
     from numpy.linalg import _umath_linalg as _ul
     _cholesky, _lin_solve, _eigh = _ul.cholesky_lo, _ul.solve, _ul.eigh_lo
 except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
@@ -190,6 +195,10 @@ class HierarchicalInverseDynamics:
                 inner = np.eye(d) - (U1 * (top * inv)) @ U1.T
                 P = inner if Z is None else Z @ inner @ Z.T
                 return self._solve_projected(levels[i + 1:], z, P, z_star, mins, damped)
+        return self._finish(z, Z, z_star, mins, damped)
+
+    def _finish(self, z, Z, z_star, mins, damped):
+        """The A-metric posture z* in the remaining null space (basis Z; None = identity)."""
         if z is None:
             z = np.zeros(self.nv)
         if z_star is not None:

@@ -3,12 +3,14 @@ crossing a hard limit, and continuity of the torque when a limit enters/leaves t
 import numpy as np
 import pytest
 
+from ptc_controller.core import cases
 from ptc_controller.core.controller import PredefinedTimeController
-from ptc_controller.core.model import RobotModel
 from ptc_controller.core.gains import Gains
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import ARM
+from ptc_controller.core.rotations import quaternion_from_matrix
+from ptc_controller.core.tasks.base import Level
 from ptc_controller.core.tasks.joint_limits import JointLimits, smoothstep5
-
-ARM = slice(3, 8)
 
 
 @pytest.fixture(scope='module')
@@ -38,6 +40,11 @@ def test_activation_profile_and_sign(model):
             # pushed out of the buffer, towards q~ = lower + beta (never into the limit)
             assert lim.target[j] > 0.0
             assert lim.target[j] == pytest.approx(50.0 * depth * beta)
+    # as a level: the unit rows of the arm joints, the targets and the activations
+    level = lim.compute(0.0, q, qd, None)
+    assert isinstance(level, Level) and level.drift is None and level.weight == 1.0
+    np.testing.assert_array_equal(level.jacobian_t, np.eye(8)[:, 3:8])
+    assert level.target is lim.target and level.activation is lim.activation
     # upper side: pushed down; damping opposes the velocity
     q[3 + j] = hi - 0.4 * beta                     # 0.6 beta deep: past the ramp
     qd[3 + j] = 1.0
@@ -74,8 +81,6 @@ def test_joint_driven_into_limit_never_crosses(model, joint, side):
     """Goal = the end-effector pose of the start configuration with one joint 0.4 rad beyond
     its limit, reached in t_s = 2 s; the posture level keeps the other joints' shape, so the
     pose task pushes that joint into its limit. Perfect model. The joint must stop short."""
-    from ptc_controller.core import cases
-    from ptc_controller.core.rotations import quaternion_from_matrix
     q0 = np.asarray(cases.start(1)[0], float)
     lo, hi = model.lower[3 + joint], model.upper[3 + joint]
     q_goal = q0.copy()
@@ -102,7 +107,6 @@ def test_joint_driven_into_limit_never_crosses(model, joint, side):
 
 def torque_along(model, ramp_fraction, joint=1, n=400, span=None):
     """Generalized torque as a pure function of q_j swept through the lower activation ramp."""
-    from ptc_controller.core import cases
     gains = Gains(ramp_fraction=ramp_fraction)
     ctl = PredefinedTimeController(model, gains, posture=True)
     q = np.asarray(cases.start(1)[0], float).copy()
@@ -141,7 +145,6 @@ def test_torque_continuous_through_activation(model):
 
 def test_two_joints_in_transition_blend(model):
     """With two rows in transition the 4 active-set combinations are blended (and counted)."""
-    from ptc_controller.core import cases
     ctl = PredefinedTimeController(model, Gains(), posture=True)
     q = np.asarray(cases.start(1)[0], float).copy()
     lo, hi = model.lower[ARM], model.upper[ARM]

@@ -154,6 +154,26 @@ def test_compute_matches_conveniences(model, states):
         assert terms.J.shape == (6, 8) and terms.Jdot_qd.shape == (6,)
 
 
+def test_compute_matches_compute_all_terms(model, states):
+    """The fast path equals Pinocchio's computeAllTerms + frame calls to rounding."""
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    fid = model.ee_frame_id
+    for q, qd in states[:20]:
+        terms = model.compute(q, qd)
+        data = model.model.createData()
+        pin.computeAllTerms(model.model, data, q, qd)
+        placement = pin.updateFramePlacement(model.model, data, fid)
+        M = np.triu(data.M) + np.triu(data.M, 1).T
+        np.testing.assert_allclose(terms.A, M, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(terms.b, data.nle, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(terms.ee_position, placement.translation, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(terms.ee_rotation, placement.rotation, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(terms.J, pin.getFrameJacobian(model.model, data, fid, lwa),
+                                   rtol=0, atol=1e-14)
+        acc = pin.getFrameClassicalAcceleration(model.model, data, fid, lwa).vector
+        np.testing.assert_allclose(terms.Jdot_qd, acc, rtol=0, atol=1e-12)
+
+
 def test_compute_results_are_independent(model, states):
     (q1, qd1), (q2, qd2) = states[0], states[1]
     t1 = model.compute(q1, qd1)

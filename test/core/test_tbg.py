@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from ptc_controller.core.tbg import (TimeBaseGenerator, closed_form_coefficients, kkt_coefficients,
-                                normalized_coefficients)
+from ptc_controller.core.tbg import (TimeBaseGenerator, _constraints, _jerk_gram,
+                                     closed_form_coefficients, kkt_coefficients,
+                                     normalized_coefficients)
 
 
 def conditions(tbg):
@@ -63,7 +64,6 @@ def test_closed_form_equals_kkt():
 
 def test_kkt_is_least_jerk():
     """For r > 5 any other feasible polynomial has at least the KKT solution's jerk cost."""
-    from ptc_controller.core.tbg import _constraints, _jerk_gram
     r = 8
     C, _ = _constraints(r)
     Q = _jerk_gram(r)
