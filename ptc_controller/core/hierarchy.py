@@ -46,10 +46,11 @@ directly (the same routines ``np.linalg`` wraps, without its per-call checks).
 import numpy as np
 
 # The gufuncs behind np.linalg.{cholesky, solve, eigh}: the same LAPACK calls (bit-identical
-# results) without np.linalg's per-call checks and wrapping. numpy has no public way to call
-# them; measured (/work/wt-core-umath.py: 5000 controller steps on case-1 states, same
-# process, interleaved, median of 7): the public np.linalg calls make the step 1.23x slower
-# (~209 -> ~257 us on a loaded machine). Falls back to the public calls if numpy moves them.
+# torques, checked) without np.linalg's per-call checks and wrapping; numpy has no public
+# way to call them. Measured: 5000 controller steps on case-1 closed-loop states, same
+# process, interleaved, median of 7 runs: the public np.linalg calls make the step 1.11-1.23x
+# slower (e.g. 178 -> 211 us per step on a loaded machine). Falls back to the public calls
+# if numpy moves them.
 try:
     from numpy.linalg import _umath_linalg as _ul
     _cholesky, _lin_solve, _eigh = _ul.cholesky_lo, _ul.solve, _ul.eigh_lo

@@ -49,12 +49,11 @@ class LevelStack:
 
     def solve(self, terms, levels):
         hid = self.hid
-        blocks, which = [], []
+        blocks, which, seen = [], [], {}
         for level in levels:            # levels sharing one J^T share its whitening solve
             Jt = level.jacobian_t
-            k = next((k for k, B in enumerate(blocks) if B is Jt), None)
-            if k is None:
-                k = len(blocks)
+            k = seen.setdefault(id(Jt), len(blocks))
+            if k == len(blocks):
                 blocks.append(Jt)
             which.append(k)
         whitened = hid.factor(terms.A, terms.b, *blocks)
