@@ -40,16 +40,12 @@ import math
 import numpy as np
 import pybullet as p
 
-from ptc_controller.core import actuation
-from ptc_controller.core import robot
-
-from ptc_controller.core import paths
-from ptc_controller.core.robot import EE_FRAME, JOINT_NAMES
+from ptc_controller.core import actuation, paths, robot
+from ptc_controller.core.robot import EE_FRAME, JOINT_NAMES, PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
 
 GRAVITY = -9.81
 # brake damping D [N s/m, N m s/rad] per generalized coordinate: -D qd, then clamped
 BRAKE_DAMPING = np.array([20.0, 20.0, 20.0, 2.0, 2.0, 2.0, 2.0, 2.0])
-REJECT_FACTOR = 10.0  # interface.md: a value beyond 10x the limit rejects the whole command
 
 
 class PaperDisturbance:
@@ -94,8 +90,8 @@ class World:
     joint_names = JOINT_NAMES
     actuator_names = robot.ACTUATOR_NAMES
 
-    def __init__(self, urdf_path=None, dt: float = 0.002, gui: bool = False,
-                 torque_limit=20.0, disturbance=None):
+    def __init__(self, urdf_path=None, dt: float = PERIOD_S, gui: bool = False,
+                 torque_limit=TORQUE_LIMIT_NM, disturbance=None):
         self.urdf_path = str(urdf_path if urdf_path is not None else paths.urdf_path())
         with open(self.urdf_path) as fh:
             self.urdf_text = fh.read()
@@ -264,6 +260,7 @@ class World:
     def _disturbance_torque(self, force) -> np.ndarray:
         """J_p(q)^T f for a world-frame force f at the end_effector point (8,)."""
         if self._model is None:
+            # deferred: loads pinocchio, which only a world with a disturbance needs
             from ptc_controller.core.model import RobotModel
             self._model = RobotModel(self.urdf_path)
         self.last_disturbance_force[:] = force

@@ -13,7 +13,8 @@ Safety rules (README "Safety and bad input"):
   wall seconds without a valid state, is a new simulator run: the controller resets and
   holds the pose it finds (a goal still pending is dropped);
 - a goal whose position is out of reach (PredefinedTimeController.goal_problem) is rejected;
-- a torque the simulator would reject (non-finite, or beyond REJECT_FACTOR x --torque-limit)
+- a torque the simulator would reject (non-finite, or beyond core.robot.REJECT_FACTOR x
+  --torque-limit)
   is never published: the command is withheld (the simulator brakes) and the controller
   drops to holding the pose of the next state, so it recovers by itself;
 - no callback lets an exception escape (a failing step is handled like a withheld command).
@@ -23,18 +24,36 @@ import sys
 import time
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 
+from ptc_controller.core.controller import PredefinedTimeController
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.diagnostics import Diagnostics
 from ptc_controller.node.settings import load_settings
+from ptc_msgs_py import topics as T
+from ptc_msgs_py.conversions import InvalidMessage, fill_pose, goal_from_msg, stamp_to_sec
+from ptc_msgs_py.fastpath import message_path
 from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
-from ptc_msgs_py.conversions import InvalidMessage
+from ptc_msgs_py.tickstats import TickStats
 
 STALE_STATE = 0.02  # s of sim time on /clock without a valid state -> stale
 RESTART_JUMP = 1.0      # s of sim time: a larger backwards stamp jump is a new sim run
 RESTART_SILENCE = 0.5   # wall s without a valid state, then any backwards stamp is one too
-TORQUE_LIMIT = 20.0     # N m, the actuator limit the simulator clamps to (its default)
-REJECT_FACTOR = 10.0    # the simulator rejects a command beyond 10x that limit
+STEP_PARTS = ('model', 'tasks', 'hierarchy', 'mapping')   # StepResult.timings in --stats
+# --stats FILE (ptc_msgs_py.tickstats), per handled state: time.monotonic_ns() at the start
+# of the state callback (recv_ns), the state's stamp (stamp_ns), the time from there to the
+# step's result (step_ns: message read and validation + controller step), when that returned
+# the command was handed to publish (cmd_ready_ns) and when publish returned (cmd_ns), the
+# time spent on diagnostics (diag_build_ns filling, diag_publish_ns publishing; 0 on ticks
+# without diagnostics) and the step's parts (model_ns ... mapping_ns, StepResult.timings).
+STATS_SERIES = ('recv_ns', 'stamp_ns', 'step_ns', 'cmd_ns', 'cmd_ready_ns', 'diag_build_ns',
+                'diag_publish_ns') + tuple(f'{k}_ns' for k in STEP_PARTS)
 
 
 def parse_args(argv):
@@ -49,7 +68,7 @@ def parse_args(argv):
     ap.add_argument('--t-s', type=float, default=None, help='predefined convergence time [s]')
     ap.add_argument('--params', default=None,
                     help='controller YAML (default: the installed config/controller.yaml)')
-    ap.add_argument('--torque-limit', type=float, default=TORQUE_LIMIT,
+    ap.add_argument('--torque-limit', type=float, default=TORQUE_LIMIT_NM,
                     help="the simulator's actuator limit [N m] (default 20): a command beyond "
                          f'{REJECT_FACTOR:g}x it is withheld, never published')
     ap.add_argument('--no-posture', action='store_true',
@@ -62,83 +81,33 @@ def parse_args(argv):
     return args, ros_args
 
 
-class TickStats:
-    """``--stats FILE``: per handled state, ``time.monotonic_ns()`` (CLOCK_MONOTONIC, the
-    time base of the simulator's ``--stats``) at the start of the state callback
-    (``recv_ns``), the state's stamp (``stamp_ns``), the time from there to the step's
-    result (``step_ns``: message read and validation + controller step) and the step's parts
-    (``model_ns`` ... ``mapping_ns``, from StepResult.timings), when the command was handed
-    to publish (``cmd_ready_ns``) and when that returned (``cmd_ns``), the time spent on diagnostics
-    (``diag_build_ns`` filling the messages, ``diag_publish_ns`` publishing them; 0 on ticks
-    without diagnostics). Written as JSON at exit."""
-
-    PARTS = ('model', 'tasks', 'hierarchy', 'mapping')
-
-    def __init__(self, path):
-        self.path = path
-        self.recv_ns, self.stamp_ns, self.step_ns, self.cmd_ns = [], [], [], []
-        self.cmd_ready_ns = []
-        self.diag_build_ns, self.diag_publish_ns = [], []
-        self.parts = {k: [] for k in self.PARTS}
-        self.cpu0 = time.process_time()
-        self.wall0 = time.monotonic_ns()
-
-    def write(self, extra=None):
-        import json
-        import os
-        out = dict(node='controller', pid=os.getpid(), wall_start_ns=self.wall0,
-                   wall_end_ns=time.monotonic_ns(), cpu_s=time.process_time() - self.cpu0,
-                   recv_ns=self.recv_ns, stamp_ns=self.stamp_ns, step_ns=self.step_ns,
-                   cmd_ns=self.cmd_ns, cmd_ready_ns=self.cmd_ready_ns, diag_build_ns=self.diag_build_ns,
-                   diag_publish_ns=self.diag_publish_ns,
-                   **{f'{k}_ns': v for k, v in self.parts.items()})
-        out.update(extra or {})
-        with open(self.path, 'w') as fh:
-            json.dump(out, fh)
-
-
 class ControllerNode:
-    """``fast_io``: /joint_states taken raw and parsed without a message object, command and
-    diagnostics published as CDR templates (the node's default); off, rclpy messages. The
-    command names the stamp of the state it answers in its layout (``command_cdr``), so the
-    simulator's lockstep pairs each state with its own answer."""
+    """The controller on an rclpy ``node``: state, goal and clock callbacks, command out.
+
+    ``fast_io`` (or ``'cdr'``/``'rclpy'``) picks the message path once (ptc_msgs_py.fastpath):
+    raw /joint_states bytes parsed without a message object and command and diagnostics
+    published as CDR templates (the node's default), or rclpy messages. The command names the
+    stamp of the state it answers in its layout, so the simulator's lockstep pairs each state
+    with its own answer. ``torque_limit``: the simulator's actuator limit; a torque beyond
+    REJECT_FACTOR times it is withheld.
+    """
 
     def __init__(self, node, controller, settings, diagnostics_every=1, stats=None,
-                 fast_io=False):
-        from geometry_msgs.msg import PoseStamped
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
-
-        from ptc_msgs_py import topics as T
-        from ptc_msgs_py.conversions import JointStateReader
+                 fast_io=False, torque_limit=TORQUE_LIMIT_NM):
         self.node, self.controller, self.settings = node, controller, settings
         self.log = Throttle(node.get_logger())
-        self.reader = JointStateReader(settings.joint_names)
         self.t_s = settings.gains.t_s
         topics = settings.topics
-        self.pub_cmd = node.create_publisher(Float64MultiArray, topics['commands'],
-                                             T.qos(T.COMMANDS))
+        path = message_path(fast_io)
+        self.cmd = path.command(node.create_publisher(
+            Float64MultiArray, topics['commands'], T.qos(T.COMMANDS)),
+            len(settings.actuator_names))
         self.pub_goal = node.create_publisher(PoseStamped, T.ACTIVE_GOAL.name,
                                               T.qos(T.ACTIVE_GOAL))
-        self.fast_io = bool(fast_io)
         self.diag = Diagnostics(node, list(settings.joint_names), list(settings.actuator_names),
-                                fast=self.fast_io)
-        from std_msgs.msg import MultiArrayDimension
-
-        from ptc_msgs_py.conversions import JointStateBytesParser, command_cdr
-        self.cmd = Float64MultiArray()
-        self._cmd_dim = MultiArrayDimension(size=len(settings.actuator_names),
-                                            stride=len(settings.actuator_names))
-        self.cmd.layout.dim = [self._cmd_dim]
-        self.cmd_cdr = command_cdr(len(settings.actuator_names)) if self.fast_io else None
-        self.parser = JointStateBytesParser()
-        if self.fast_io:
-            node.create_subscription(JointState, topics['joint_states'], self.on_state,
-                                     T.qos(T.JOINT_STATES), raw=True)
-        else:
-            node.create_subscription(JointState, topics['joint_states'], self.on_state,
-                                     T.qos(T.JOINT_STATES))
+                                fast=path.kind == 'cdr')
+        self.reader = path.subscribe_states(node, topics['joint_states'], self.on_state,
+                                            T.qos(T.JOINT_STATES), settings.joint_names)
         node.create_subscription(PoseStamped, topics['goal'], self.on_goal, T.qos(T.GOAL))
         node.create_subscription(Clock, T.CLOCK.name, self.on_clock, T.qos(T.CLOCK))
         self.pending_goal = None
@@ -148,13 +117,13 @@ class ControllerNode:
         self.rejected_states = 0
         self.clock_t = None             # latest /clock [s]
         self.last_wall = None           # monotonic wall time of the last valid state
-        self.command_ceiling = REJECT_FACTOR * TORQUE_LIMIT
+        self.command_ceiling = REJECT_FACTOR * torque_limit
         self.withheld = 0
         self.restarts = 0
-        self.stats = TickStats(stats) if stats else None
+        self.stats = TickStats(stats, 'controller', STATS_SERIES) if stats else None
 
+    # ---- input -------------------------------------------------------------------------
     def on_clock(self, msg):
-        from ptc_msgs_py.conversions import stamp_to_sec
         t = stamp_to_sec(msg.clock)
         self.clock_t = t
         if self.last_t is not None and t - self.last_t > STALE_STATE:
@@ -163,7 +132,6 @@ class ControllerNode:
                           f't={self.last_t:.3f} s); no commands sent until one arrives')
 
     def on_goal(self, msg):
-        from ptc_msgs_py.conversions import goal_from_msg
         try:
             position, quat = goal_from_msg(msg)
         except ValueError as exc:
@@ -171,12 +139,33 @@ class ControllerNode:
             return
         self.pending_goal = (position, quat, msg)
 
-    def on_state(self, msg):
+    def on_state(self, data):
+        """One tick: read and check the state, step, publish the command, then diagnostics."""
         t0 = time.monotonic_ns() if self.stats is not None else 0
-        if isinstance(msg, bytes):           # raw subscription (fast_io)
-            msg = self.parser.parse(msg)
+        state = self.accept_state(data)
+        if state is None:
+            return
+        t, q, qd, stamp_ns = state
+        result = self.run_step(t, q, qd)
+        if result is None:
+            return
+        t1 = time.monotonic_ns() if self.stats is not None else 0
+        torque = result.actuator_torque
+        if not self.publishable(t, torque):
+            return
+        payload = self.cmd.fill(torque, stamp_ns)
+        t_ready = time.monotonic_ns() if self.stats is not None else 0
+        self.cmd.publish(payload)
+        self.ticks += 1
+        if self.stats is not None:
+            self.publish_diagnostics_timed(t, result, t0, t1, t_ready)
+        elif self.ticks % self.every == 0:
+            self.diag.publish(t, result, self.t_s)
+
+    def accept_state(self, data):
+        """(t, q, qd, stamp_ns) of a valid state, or None (rejected: counted and logged)."""
         try:
-            t, q, qd = self.reader.read(msg)
+            t, q, qd, stamp_ns = self.reader.read(data)
             if self.last_t is not None and t < self.last_t and not self.restarted(t):
                 raise InvalidMessage('stamp', f'stamp went backwards ({t:.6f} s < '
                                      f'{self.last_t:.6f} s)')
@@ -187,43 +176,34 @@ class ControllerNode:
             self.rejected_states += 1
             self.log.warn(f'state:{getattr(exc, "kind", "other")}',
                           f'rejected joint state ({self.rejected_states} so far): {exc}')
-            return
+            return None
         self.last_t, self.last_wall = t, time.monotonic()
+        return t, q, qd, stamp_ns
+
+    # ---- the step and its output -------------------------------------------------------
+    def run_step(self, t, q, qd):
+        """Start a pending goal's window, step the controller; None if the step failed."""
         try:
             if self.pending_goal is not None:
                 self.start_window(t, q)
-            result = self.controller.step(t, q, qd)
+            return self.controller.step(t, q, qd)
         except Exception as exc:  # noqa: BLE001 - a callback must not raise: no command
             self.withhold(t, f'controller step failed: {exc!r}', 'step')
-            return
-        t1 = time.monotonic_ns() if self.stats is not None else 0
-        torque = result.actuator_torque
-        if not (np.abs(torque) <= self.command_ceiling).all():  # also false for NaN
-            self.withhold(t, 'controller produced non-finite torques' if not
-                          np.isfinite(torque).all() else
-                          f'controller produced |tau| = {np.abs(torque).max():.4g} N m, beyond '
-                          f'the {self.command_ceiling:g} N m the simulator rejects', 'torque')
-            return
-        stamp = msg.header.stamp
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        cmd = self.cmd_cdr
-        if cmd is not None:
-            cmd.data[:] = torque
-            payload = cmd.set_answered(stamp_ns).payload()
-        else:
-            from ptc_msgs_py.conversions import STAMP_LABEL, doubles
-            sec, nsec = divmod(stamp_ns, 1_000_000_000)
-            self._cmd_dim.label = f'{STAMP_LABEL}{sec:010d}.{nsec:09d}'
-            self.cmd.data = doubles(torque)
-            payload = self.cmd
-        t_ready = time.monotonic_ns() if self.stats is not None else 0
-        self.pub_cmd.publish(payload)
-        self.ticks += 1
+            return None
+
+    def publishable(self, t, torque):
+        """Is ``torque`` a command the simulator accepts? If not, withhold it."""
+        if (np.abs(torque) <= self.command_ceiling).all():  # also false for NaN
+            return True
+        self.withhold(t, 'controller produced non-finite torques' if not
+                      np.isfinite(torque).all() else
+                      f'controller produced |tau| = {np.abs(torque).max():.4g} N m, beyond '
+                      f'the {self.command_ceiling:g} N m the simulator rejects', 'torque')
+        return False
+
+    def publish_diagnostics_timed(self, t, result, t0, t1, t_ready):
+        """``--stats``: the tick's diagnostics, timed, and the tick's series."""
         stats = self.stats
-        if stats is None:
-            if self.ticks % self.every == 0:
-                self.diag.publish(t, result, self.t_s)
-            return
         t2 = t3 = t4 = time.monotonic_ns()
         if self.ticks % self.every == 0:
             filled = self.diag.fill(t, result, self.t_s)
@@ -237,9 +217,10 @@ class ControllerNode:
         stats.cmd_ns.append(t2)
         stats.diag_build_ns.append(t3 - t2)
         stats.diag_publish_ns.append(t4 - t3)
-        for key, values in stats.parts.items():
-            values.append(int(result.timings[key] * 1e9))
+        for key in STEP_PARTS:
+            getattr(stats, f'{key}_ns').append(int(result.timings[key] * 1e9))
 
+    # ---- recovery ----------------------------------------------------------------------
     def restarted(self, t):
         """Is a backwards stamp ``t`` a new simulator run? If so, reset and hold."""
         back, silent = self.last_t - t, time.monotonic() - self.last_wall
@@ -274,26 +255,31 @@ class ControllerNode:
             self.log.warn('goal:workspace', f'rejected goal: {problem}')
             return
         t_f = self.controller.set_goal(t, position, quat)
-        echo = type(msg)()
-        from ptc_msgs_py.conversions import fill_pose
-        self.pub_goal.publish(fill_pose(echo, t, position, quat))
+        self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
         self.node.get_logger().info(
             f'goal accepted at t={t:.3f} s: p=({position[0]:.4f}, {position[1]:.4f}, '
             f'{position[2]:.4f}) Q=({quat[0]:.4f}, {quat[1]:.4f}, {quat[2]:.4f}, '
             f'{quat[3]:.4f}); window ends at t_f={t_f:.3f} s')
 
 
+
 def build_controller(args):
     """Settings from YAML + command line -> (settings, PredefinedTimeController)."""
-    from ptc_controller.core.controller import PredefinedTimeController
-    from ptc_controller.core.model import RobotModel
     settings = load_settings(params_file=args.params, controller=args.controller,
-                                    gains=args.gains, model_scale=args.model_scale,
-                                    t_s=args.t_s)
+                             gains=args.gains, model_scale=args.model_scale, t_s=args.t_s)
     model = RobotModel(inertia_scale=settings.model_scale)
     controller = PredefinedTimeController(model, settings.gains, kind=settings.controller,
                                           posture=not args.no_posture)
     return settings, controller
+
+
+def make_spin(node, executor, args, settings):
+    """The loop's wait: the wait-set loop (default) or rclpy's ``spin_once``."""
+    if args.executor != 'waitset':
+        return executor.spin_once
+    states = settings.topics['joint_states']
+    return WaitLoop(node, executor, priority=(states,), latest=(states,),
+                    deferred=(T.CLOCK.name,)).spin_once
 
 
 def main(argv=None) -> int:
@@ -307,28 +293,20 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f'ptc controller: refusing to start: {exc}', file=sys.stderr)
         return 2
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     rt_note = apply_scheduling(args)
     with ros_context('ptc_controller', args=['ptc_controller'] + ros_args,
                      parameter_overrides=[Parameter('use_sim_time', value=True)]) as node:
         ctl = ControllerNode(node, controller, settings, args.diagnostics_every, args.stats,
-                             fast_io=args.messages == 'cdr')
-        ctl.command_ceiling = REJECT_FACTOR * args.torque_limit
+                             fast_io=args.messages, torque_limit=args.torque_limit)
         executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)
-        from ptc_msgs_py import topics as T
-        spin = executor.spin_once
-        if args.executor == 'waitset':
-            spin = WaitLoop(node, executor, priority=(settings.topics['joint_states'],),
-                            latest=(settings.topics['joint_states'],),
-                            deferred=(T.CLOCK.name,)).spin_once
+        spin = make_spin(node, executor, args, settings)
         settle_before_loop(node.get_logger(), rt_note)
+        g = settings.gains
         node.get_logger().info(
             f'ptc controller: {settings.controller}, gains {settings.gains_name} '
-            f'(t_s={settings.gains.t_s} s, k_fr={settings.gains.k_fr}, k1={settings.gains.k1}, '
-            f'k2={settings.gains.k2}), model scale {settings.model_scale}; holding the start '
-            'pose until a goal arrives')
+            f'(t_s={g.t_s} s, k_fr={g.k_fr}, k1={g.k1}, k2={g.k2}), model scale '
+            f'{settings.model_scale}; holding the start pose until a goal arrives')
         while not stop:
             spin(timeout_sec=0.1)
         node.get_logger().info(f'ptc controller: stopped ({stop.signal_name}); {ctl.ticks} ticks, '

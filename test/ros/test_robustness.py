@@ -2,14 +2,17 @@
 
 The node classes are driven through a fake rclpy node (``FakeNode``: publishers record what
 they publish, subscriptions are plain callbacks), so the real ``ControllerNode`` /
-``SimNode`` code runs in-process, against PyBullet where the physics matters. The same
-behaviours over DDS with real processes are in test_faults.py.
+``SimNode`` code runs in-process, against PyBullet where the physics matters. The controller
+tests run on both message paths (``messages`` fixture): the default CDR path (raw
+/joint_states bytes parsed, pre-serialized command and diagnostics) and rclpy messages. The
+same behaviours over DDS with real processes are in test_faults.py.
 """
 import math
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -22,12 +25,22 @@ from ptc_controller.core import gains as params
 from ptc_controller.node import settings as node_settings
 from ptc_controller.core.controller import MAX_GOAL_DISTANCE, PredefinedTimeController
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.robot import JOINT_NAMES
-from ptc_msgs_py.conversions import fill_pose, named_vector, sec_to_stamp
+from ptc_controller.core.robot import JOINT_NAMES, PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
+from ptc_msgs_py.conversions import command_from_msg, fill_pose, named_vector, sec_to_stamp
+from ptc_msgs_py.fastpath import MESSAGE_PATHS
+from ptc_sim import node as sim_node
+from ptc_sim.brake import HoldingBrake
+from ptc_sim.world import PaperDisturbance, World
 
-LIMIT = 20.0                  # N m, actuator limit of the sim (default) and the paper
-CEILING = 10.0 * LIMIT        # beyond this the sim rejects a command: never published
-DT = 0.002
+LIMIT = TORQUE_LIMIT_NM       # N m, actuator limit of the sim (default) and the paper
+CEILING = REJECT_FACTOR * LIMIT   # beyond this the sim rejects a command: never published
+DT = PERIOD_S
+
+
+@pytest.fixture(params=MESSAGE_PATHS)
+def messages(request):
+    """The node's message path: 'cdr' (the default of ptc controller / ptc sim) or 'rclpy'."""
+    return request.param
 
 
 # ------------------------------------------------------------------ a ROS node without ROS
@@ -53,11 +66,17 @@ class FakeLogger:
 
 
 class FakePublisher:
-    def __init__(self, topic):
-        self.topic, self.count, self.data = topic, 0, []
+    """Records every message as an rclpy message (CDR payloads deserialized, reused message
+    objects copied) in ``msgs``, and commands / poses as arrays in ``data``."""
+
+    def __init__(self, topic, cls):
+        self.topic, self.cls, self.count, self.data, self.msgs = topic, cls, 0, [], []
 
     def publish(self, msg):
         self.count += 1
+        raw = msg if isinstance(msg, bytes) else serialize_message(msg)
+        msg = deserialize_message(raw, self.cls)
+        self.msgs.append(msg)
         if isinstance(msg, Float64MultiArray):
             self.data.append(np.array(msg.data, dtype=float))
         elif isinstance(msg, PoseStamped):
@@ -73,25 +92,34 @@ class FakeNode:
 
     def __init__(self):
         self.logger = FakeLogger()
-        self.pubs, self.subs = {}, {}
+        self.pubs, self.subs, self.raw = {}, {}, {}
 
     def create_publisher(self, cls, topic, qos):
-        self.pubs[topic] = FakePublisher(topic)
+        self.pubs[topic] = FakePublisher(topic, cls)
         return self.pubs[topic]
 
-    def create_subscription(self, cls, topic, callback, qos):
-        self.subs[topic] = callback
+    def create_subscription(self, cls, topic, callback, qos, raw=False):
+        self.subs[topic], self.raw[topic] = callback, raw
+
+    def deliver(self, topic, msg):
+        """What rclpy hands the subscription: the CDR bytes if it is raw, else the message."""
+        self.subs[topic](serialize_message(msg) if self.raw[topic] else msg)
 
     def get_logger(self):
         return self.logger
 
 
-def make_controller_node(gains='paper', model_scale=1.0, kind='stc'):
+def make_controller_node(gains='paper', model_scale=1.0, kind='stc', messages='cdr'):
     settings = node_settings.load_settings(controller=kind, gains=gains, model_scale=model_scale)
     controller = PredefinedTimeController(RobotModel(inertia_scale=model_scale),
                                           settings.gains, kind=kind)
     fake = FakeNode()
-    return ctl_node.ControllerNode(fake, controller, settings), fake
+    return ctl_node.ControllerNode(fake, controller, settings, fast_io=messages), fake
+
+
+def on_state(ctl, msg):
+    """Hand ``msg`` to the node's /joint_states subscription as rclpy would."""
+    ctl.node.deliver('/joint_states', msg)
 
 
 def joint_state(t, q, qd=None, names=JOINT_NAMES):
@@ -120,10 +148,10 @@ def arm_margins(q):
 
 
 # ------------------------------------------------------------------ controller: state input
-def test_state_rejections_publish_nothing_and_log_once_per_kind():
-    ctl, fake = make_controller_node()
+def test_state_rejections_publish_nothing_and_log_once_per_kind(messages):
+    ctl, fake = make_controller_node(messages=messages)
     q0 = cases.start(1)[0]
-    ctl.on_state(joint_state(1.0, q0))
+    on_state(ctl, joint_state(1.0, q0))
     assert len(commands(fake)) == 1
     bad = {
         'lacks joints': joint_state(1.002, q0, names=list(JOINT_NAMES[:-1]) + ['wheel']),
@@ -134,48 +162,48 @@ def test_state_rejections_publish_nothing_and_log_once_per_kind():
     }
     for words, msg in bad.items():
         for _ in range(50):
-            ctl.on_state(msg)
+            on_state(ctl, msg)
         assert len(commands(fake)) == 1, words
         assert fake.logger.count(words) == 1, (words, fake.logger.text())  # throttled
     velocity_inf = joint_state(1.002, q0, qd=np.where(np.arange(8) == 0, np.inf, 0.0))
-    ctl.on_state(velocity_inf)
+    on_state(ctl, velocity_inf)
     assert len(commands(fake)) == 1 and ctl.rejected_states == 201
     # stale: /clock 50 ms ahead of the last valid state
     ctl.on_clock(clock(1.05))
     assert fake.logger.count('state is stale') == 1
     for _ in range(20):
-        ctl.on_state(joint_state(1.004, q0))        # 46 ms behind /clock: not answered
+        on_state(ctl, joint_state(1.004, q0))        # 46 ms behind /clock: not answered
     assert len(commands(fake)) == 1 and fake.logger.count('behind /clock') == 1
-    ctl.on_state(joint_state(1.05, q0))             # fresh again
+    on_state(ctl, joint_state(1.05, q0))             # fresh again
     assert len(commands(fake)) == 2
     assert all(np.isfinite(c).all() for c in commands(fake))
 
 
-def test_small_backwards_jitter_rejected_restart_resets_and_holds():
-    ctl, fake = make_controller_node()
+def test_small_backwards_jitter_rejected_restart_resets_and_holds(messages):
+    ctl, fake = make_controller_node(messages=messages)
     q0 = cases.start(1)[0]
     p_goal, q_goal = cases.goal()
     for k in range(5):
-        ctl.on_state(joint_state(2.0 + k * DT, q0))
+        on_state(ctl, joint_state(2.0 + k * DT, q0))
     ctl.on_goal(goal_msg(p_goal, q_goal))
-    ctl.on_state(joint_state(2.01, q0))
+    on_state(ctl, joint_state(2.01, q0))
     assert ctl.controller.window
     n = len(commands(fake))
-    ctl.on_state(joint_state(1.5, q0))               # 0.51 s back, states flowing: jitter
+    on_state(ctl, joint_state(1.5, q0))               # 0.51 s back, states flowing: jitter
     assert len(commands(fake)) == n and 'went backwards' in fake.logger.text()
     assert ctl.restarts == 0
     # a new run (stamps from 0), 1 s+ back: restart -> hold the pose found, no window
     q1 = cases.start(2)[0]
-    ctl.on_state(joint_state(0.0, q1))
+    on_state(ctl, joint_state(0.0, q1))
     assert ctl.restarts == 1 and len(commands(fake)) == n + 1
     assert not ctl.controller.window and 'simulator restarted' in fake.logger.text()
     np.testing.assert_allclose(ctl.controller.pose.goal_position, RobotModel().ee_pose(q1)[0],
                                atol=1e-12)                  # holds the pose it found
     # a small step back after >= RESTART_SILENCE without states is a restart too
-    ctl.on_state(joint_state(0.1, q1))
+    on_state(ctl, joint_state(0.1, q1))
     ctl.last_wall -= ctl_node.RESTART_SILENCE + 0.01
     ctl.on_goal(goal_msg(p_goal, q_goal))             # pending when the restart comes
-    ctl.on_state(joint_state(0.0, q1))
+    on_state(ctl, joint_state(0.0, q1))
     assert ctl.restarts == 2 and 'pending goal dropped' in fake.logger.text()
     assert not ctl.controller.window
 
@@ -186,12 +214,12 @@ def test_small_backwards_jitter_rejected_restart_resets_and_holds():
     ((1.0, 2.0, 100.0), 'reach band'),
     ((1.0, 2.0, -1.0), 'reach band'),
 ])
-def test_unreachable_goals_are_rejected(position, words):
-    ctl, fake = make_controller_node()
+def test_unreachable_goals_are_rejected(position, words, messages):
+    ctl, fake = make_controller_node(messages=messages)
     q0 = cases.start(1)[0]
-    ctl.on_state(joint_state(0.0, q0))
+    on_state(ctl, joint_state(0.0, q0))
     ctl.on_goal(goal_msg(position))
-    ctl.on_state(joint_state(DT, q0))
+    on_state(ctl, joint_state(DT, q0))
     assert not ctl.controller.window and fake.pubs['/ptc/goal'].count == 0
     assert words in fake.logger.text()
     assert len(commands(fake)) == 2                 # keeps holding
@@ -210,19 +238,19 @@ def test_goal_problem_bounds():
     assert 'reach band' in c.goal_problem(np.array([50.0, -20.0, h_s + reach + 1e-3]), q)
 
 
-def test_goal_quaternion_normalised_within_tolerance_echoed_unit():
-    ctl, fake = make_controller_node()
+def test_goal_quaternion_normalised_within_tolerance_echoed_unit(messages):
+    ctl, fake = make_controller_node(messages=messages)
     q0 = cases.start(1)[0]
-    ctl.on_state(joint_state(0.0, q0))
+    on_state(ctl, joint_state(0.0, q0))
     ctl.on_goal(goal_msg((1.0, 2.0, 0.3), (0.7071 * 1.04, 0.0, 0.7071 * 1.04, 0.0)))
-    ctl.on_state(joint_state(DT, q0))
+    on_state(ctl, joint_state(DT, q0))
     echo = fake.pubs['/ptc/goal'].data
     assert len(echo) == 1 and np.linalg.norm(echo[0][3:]) == pytest.approx(1.0, abs=1e-12)
     for bad in ((0.0, 0.0, 0.0, 0.0), (0.7071 * 1.06, 0.0, 0.7071 * 1.06, 0.0)):
         ctl.on_goal(goal_msg((1.0, 2.0, 0.3), bad))
     ctl.on_goal(goal_msg((1.0, 2.0, 0.3), frame='base_link'))
     ctl.on_goal(goal_msg((1.0, math.nan, 0.3)))
-    ctl.on_state(joint_state(2 * DT, q0))
+    on_state(ctl, joint_state(2 * DT, q0))
     assert len(fake.pubs['/ptc/goal'].data) == 1
     text = fake.logger.text()
     assert 'norm' in text and 'frame_id' in text and 'non-finite' in text
@@ -232,7 +260,6 @@ def test_goal_quaternion_normalised_within_tolerance_echoed_unit():
 def closed_loop(ctl, world, duration, on_tick=None):
     """Node logic + World: the node's published command (if any) goes through the sim's
     validation (command_from_msg: reject / clamp), else the sim keeps its last command."""
-    from ptc_msgs_py.conversions import command_from_msg
     fake_cmds = commands(ctl.node)
     out = {k: [] for k in ('t', 'q', 'qd', 'applied', 'commanded')}
     rejected = 0
@@ -243,7 +270,7 @@ def closed_loop(ctl, world, duration, on_tick=None):
         if on_tick is not None:
             on_tick(k, t, q)
         before = len(fake_cmds)
-        ctl.on_state(joint_state(t, q, qd))
+        on_state(ctl, joint_state(t, q, qd))
         if len(fake_cmds) > before:
             out['commanded'].append(fake_cmds[-1])
             try:
@@ -262,9 +289,8 @@ def closed_loop(ctl, world, duration, on_tick=None):
     return res
 
 
-def test_far_goal_rejected_robot_keeps_holding_in_pybullet():
-    from ptc_sim.world import World
-    ctl, fake = make_controller_node()
+def test_far_goal_rejected_robot_keeps_holding_in_pybullet(messages):
+    ctl, fake = make_controller_node(messages=messages)
     world = World(torque_limit=LIMIT)
     q0 = cases.start(1)[0]
     world.reset(q0)
@@ -285,12 +311,11 @@ def test_far_goal_rejected_robot_keeps_holding_in_pybullet():
     assert np.linalg.norm(p_end - p0) < 1e-3
 
 
-def test_far_goal_forced_into_the_core_keeps_torques_bounded():
+def test_far_goal_forced_into_the_core_keeps_torques_bounded(messages):
     """If a 100 m goal reached the controller core anyway (the node rejects it), torques
     stay finite and below the sim's rejection ceiling, and the sim's clamp bounds what is
     applied; the joint margins are reported (the base is asked for ~47 m/s)."""
-    from ptc_sim.world import World
-    ctl, fake = make_controller_node()
+    ctl, fake = make_controller_node(messages=messages)
     world = World(torque_limit=LIMIT)
     q0 = cases.start(1)[0]
     world.reset(q0)
@@ -310,11 +335,10 @@ def test_far_goal_forced_into_the_core_keeps_torques_bounded():
     assert np.isfinite(r['q']).all()
 
 
-def test_goals_at_100_hz_restart_the_window_without_instability():
+def test_goals_at_100_hz_restart_the_window_without_instability(messages):
     """Case 1 in PyBullet; for 1 s a goal every 10 ms, alternating between Table 1's goal
     and one 5 cm away; then the last goal's window runs out and is met at its t_f."""
-    from ptc_sim.world import World
-    ctl, fake = make_controller_node()
+    ctl, fake = make_controller_node(messages=messages)
     world = World(torque_limit=LIMIT)
     world.reset(cases.start(1)[0])
     p_goal, q_goal = cases.goal()
@@ -346,33 +370,31 @@ def test_goals_at_100_hz_restart_the_window_without_instability():
 
 
 # ------------------------------------------------------------------ controller: output guard
-def test_torque_beyond_the_sim_ceiling_is_withheld_and_controller_recovers():
-    ctl, fake = make_controller_node()
+def test_torque_beyond_the_sim_ceiling_is_withheld_and_controller_recovers(messages):
+    ctl, fake = make_controller_node(messages=messages)
     q0 = cases.start(1)[0]
-    ctl.on_state(joint_state(0.0, q0))
-    ctl.on_state(joint_state(DT, q0, qd=np.full(8, 1e4)))      # absurd but finite speeds
+    on_state(ctl, joint_state(0.0, q0))
+    on_state(ctl, joint_state(DT, q0, qd=np.full(8, 1e4)))      # absurd but finite speeds
     assert len(commands(fake)) == 1 and ctl.withheld == 1
     assert 'beyond' in fake.logger.text() and 'holding' in fake.logger.text()
 
     def broken_step(*a, **k):
         raise np.linalg.LinAlgError('not positive definite')
     step, ctl.controller.step = ctl.controller.step, broken_step
-    ctl.on_state(joint_state(2 * DT, q0))                      # must not raise
+    on_state(ctl, joint_state(2 * DT, q0))                      # must not raise
     assert ctl.withheld == 2 and 'controller step failed' in fake.logger.text()
     ctl.controller.step = step
-    ctl.on_state(joint_state(3 * DT, q0))                      # recovered: holding again
+    on_state(ctl, joint_state(3 * DT, q0))                      # recovered: holding again
     assert len(commands(fake)) == 2 and np.abs(commands(fake)[-1]).max() <= LIMIT
 
 
 # ------------------------------------------------------------------ simulator: command input
-def make_sim(*argv):
-    from ptc_sim import node as sim_node
-    from ptc_sim.world import World
-    args = sim_node.parse_args(['--lockstep', *argv])
-    world = World(torque_limit=args.torque_limit)
+def make_sim(*argv, messages='rclpy'):
+    config = sim_node.parse_args(['--lockstep', *argv])
+    world = World(torque_limit=config.torque_limit)
     world.reset(cases.start(1)[0])
     fake = FakeNode()
-    return sim_node.SimNode(fake, world, args), world, fake
+    return sim_node.SimNode(fake, world, config, fast_io=messages), world, fake
 
 
 def gravity_command(q):
@@ -437,8 +459,6 @@ def test_sim_command_timeout_holding_brake_and_recovery():
 @pytest.mark.parametrize('case, cut', [(1, 2.0), (2, 2.0), (3, 1.0)])
 def test_holding_brake_stops_a_moving_robot_inside_its_limits(case, cut):
     """The controller stops mid-motion; the sim's brake (HoldingBrake) takes over."""
-    from ptc_sim.node import HoldingBrake
-    from ptc_sim.world import PaperDisturbance, World
     ctl = PredefinedTimeController(RobotModel(), params.load_gains('derived'))
     world = World(torque_limit=LIMIT, disturbance=PaperDisturbance() if case == 3 else None)
     world.reset(cases.start(case)[0])
@@ -470,11 +490,9 @@ def test_holding_brake_stops_a_moving_robot_inside_its_limits(case, cut):
 
 
 # ------------------------------------------------------------------ controller restarted
-def test_restarted_controller_first_command_matches_the_brake():
+def test_restarted_controller_first_command_matches_the_brake(messages):
     """A fresh controller finds the robot at rest in the sim's brake: its first command
     (hold of the pose found) is within 0.5 N m of the brake torque, and it holds."""
-    from ptc_sim.node import HoldingBrake
-    from ptc_sim.world import World
     world = World(torque_limit=LIMIT)
     world.reset(cases.start(2)[0])
     try:
@@ -483,7 +501,7 @@ def test_restarted_controller_first_command_matches_the_brake():
             brake.apply()
             world.step()
         tau_brake = world.applied_actuator_torque.copy()
-        ctl, fake = make_controller_node()
+        ctl, fake = make_controller_node(messages=messages)
         r = closed_loop(ctl, world, 1.0)
     finally:
         world.close()
@@ -494,3 +512,77 @@ def test_restarted_controller_first_command_matches_the_brake():
           f'{steps:.3f} N m, pose drift {np.abs(r["q"][-1] - r["q"][0]).max():.1e}')
     assert jump < 0.5 and steps < 0.5
     assert np.abs(r['q'][-1] - r['q'][0]).max() < 1e-3
+
+
+# ------------------------------------------------------------------ both message paths
+def state_stream(n=60, goal_at=5):
+    """(state message, goal message or None) per tick: case 1's start with a small drift."""
+    q0, qd = cases.start(1)[0], np.linspace(-0.02, 0.03, 8)
+    goal = goal_msg(*cases.goal())
+    return [(joint_state(1.0 + k * DT, q0 + k * DT * qd, qd), goal if k == goal_at else None)
+            for k in range(n)]
+
+
+def test_published_command_is_the_core_step_torque_bit_for_bit(messages):
+    """The command on the wire is PredefinedTimeController.step's actuator torque for the same
+    state, to the bit, and names the stamp of the state it answers."""
+    from ptc_msgs_py.conversions import answered_stamp_ns, goal_from_msg, stamp_to_sec
+    ctl, fake = make_controller_node(messages=messages)
+    twin = PredefinedTimeController(RobotModel(), ctl.settings.gains, kind='stc')
+    expected, stamps = [], []
+    for state, goal in state_stream():
+        t = stamp_to_sec(state.header.stamp)
+        if goal is not None:
+            ctl.on_goal(goal)
+            twin.set_goal(t, *goal_from_msg(goal))
+        on_state(ctl, state)
+        expected.append(twin.step(t, np.asarray(state.position), np.asarray(state.velocity))
+                        .actuator_torque.copy())
+        stamps.append(state.header.stamp.sec * 10**9 + state.header.stamp.nanosec)
+    sent = fake.pubs['/effort_controller/commands'].msgs
+    assert ctl.controller.window and len(sent) == len(expected)
+    for msg, tau, ns in zip(sent, expected, stamps):
+        assert np.array_equal(np.asarray(msg.data), tau) and answered_stamp_ns(msg) == ns
+
+
+def test_both_controller_message_paths_publish_the_same_messages():
+    """The CDR path's command and diagnostics deserialize to the rclpy path's messages."""
+    runs = {}
+    for messages in MESSAGE_PATHS:
+        ctl, fake = make_controller_node(messages=messages)
+        for state, goal in state_stream(30):
+            if goal is not None:
+                ctl.on_goal(goal)
+            on_state(ctl, state)
+        runs[messages] = fake.pubs
+    cdr, msg = runs['cdr'], runs['rclpy']
+    assert set(cdr) == set(msg)
+    for topic in cdr:
+        a, b = cdr[topic].msgs, msg[topic].msgs
+        assert len(a) == len(b) and (len(a) == 30 or topic == '/ptc/goal'), topic
+        if topic == '/ptc/compute_time':      # wall-clock values: names and stamps only
+            a = [(m.header, m.name) for m in a]
+            b = [(m.header, m.name) for m in b]
+        else:                                 # field for field, NaN included
+            a = [serialize_message(m) for m in a]
+            b = [serialize_message(m) for m in b]
+        assert a == b, topic
+
+
+def test_both_sim_message_paths_publish_the_same_messages():
+    runs = {}
+    for messages in MESSAGE_PATHS:
+        sim, world, fake = make_sim(messages=messages)
+        try:
+            tau = gravity_command(world.state()[0])
+            tau[8] = 30.0                                  # clamped: applied_torque shows it
+            for _ in range(20):
+                sim.publish_state()
+                sim.on_command(Float64MultiArray(data=list(tau)))
+                sim.step()
+        finally:
+            world.close()
+        runs[messages] = fake.pubs
+    for topic in ('/joint_states', '/clock', '/ptc/applied_torque', '/ptc/sim_status'):
+        a, b = runs['cdr'][topic].msgs, runs['rclpy'][topic].msgs
+        assert a and a == b, topic
