@@ -28,6 +28,7 @@ def _wanted(topics):
 
 def read_topics(path, topics: Iterable[str] | str | None = None) -> dict[str, list[Entry]]:
     """topic -> [(log_time_ns, publish_time_ns, decoded msg)] in log-time order (indexed read)."""
+    # deferred: mcap only when a file is read (pure tools import this module)
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     wanted = _wanted(topics)
@@ -49,6 +50,7 @@ def recover(path, topics: Iterable[str] | str | None = None) -> dict[str, list[E
     Reads records sequentially (chunks decompressed as they come) and stops at the first
     record that is cut off or corrupt; messages are returned in file order.
     """
+    # deferred: mcap only when a file is read (pure tools import this module)
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
@@ -107,11 +109,13 @@ def read_metadata(path) -> dict[str, dict[str, str]]:
     """Metadata records by name (e.g. ``read_metadata(p)['ptc']['git_revision']``)."""
     out = {}
     if has_summary(path):
+        # deferred: mcap only when a file is read (pure tools import this module)
         from mcap.reader import make_reader
         with open(path, 'rb') as f:
             for record in make_reader(f).iter_metadata():
                 out[record.name] = dict(record.metadata)
         return out
+    # deferred: mcap only when a file is read (pure tools import this module)
     from mcap.records import Metadata
     from mcap.stream_reader import StreamReader
     with open(path, 'rb') as f:
@@ -126,6 +130,7 @@ def read_metadata(path) -> dict[str, dict[str, str]]:
 
 def message_counts(path) -> dict[str, int]:
     """Messages per topic from the summary statistics (clean files only)."""
+    # deferred: mcap only when a file is read (pure tools import this module)
     from mcap.reader import make_reader
     with open(path, 'rb') as f:
         summary = make_reader(f).get_summary()

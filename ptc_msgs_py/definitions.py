@@ -30,6 +30,8 @@ import functools
 import re
 from pathlib import Path
 
+from ptc_controller.core.paths import ensure_ament_prefix
+
 SEPARATOR = '=' * 80
 
 # rosbag2: "foo_msgs/Bar" or "foo_msgs/msg/Bar"
@@ -58,9 +60,8 @@ def split_type_name(type_name: str) -> tuple[str, str, str]:
 
 def msg_path(type_name: str) -> Path:
     """The installed ``.msg`` file of ``type_name``."""
+    # deferred: ament_index only when a definition is looked up (pure tools import this)
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-    from ptc_controller.core.paths import ensure_ament_prefix
     ensure_ament_prefix()  # this interpreter's prefix (the venv) holds the message packages
     package, namespace, name = split_type_name(type_name)
     try:

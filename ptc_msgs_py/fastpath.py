@@ -433,7 +433,7 @@ class MessagePath:
 
 
 def message_path(kind):
-    """``'cdr'`` / ``'rclpy'`` (or a bool: True = cdr, the nodes' old ``fast_io``) -> MessagePath."""
+    """``'cdr'`` / ``'rclpy'`` (or a bool, the nodes' ``fast_io``: True = cdr) -> MessagePath."""
     if isinstance(kind, bool):
         kind = 'cdr' if kind else 'rclpy'
     return MessagePath(kind)

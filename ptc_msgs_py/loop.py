@@ -4,6 +4,8 @@ import gc
 import os
 import time
 
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
 
 def pin_cpu(cpu):
     """Pin this thread and the threads it starts later to CPU ``cpu`` (None: any); a
@@ -73,7 +75,6 @@ class WaitLoop:
 
     def __init__(self, node, executor, priority=(), latest=(), deferred=(),
                  service_period=0.1):
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         self.node, self.executor = node, executor
         subs = list(node.subscriptions)
         rank = {name: i for i, name in enumerate(priority)}
@@ -129,7 +130,7 @@ def add_loop_arguments(ap, messages_help):
     ap.add_argument('--stats', default=None, metavar='FILE',
                     help='write wall-clock timing statistics (JSON, see TickStats) at exit')
     ap.add_argument('--executor', choices=('waitset', 'rclpy'), default='waitset',
-                    help="waitset = ptc_controller.node.controller_node.WaitLoop (default); rclpy = rclpy's "
+                    help="waitset = ptc_msgs_py.loop.WaitLoop (default); rclpy = rclpy's "
                          'SingleThreadedExecutor.spin_once (slower; for comparison)')
     ap.add_argument('--messages', choices=('cdr', 'rclpy'), default='cdr', help=messages_help)
     ap.add_argument('--rt-priority', type=int, default=0, metavar='N',

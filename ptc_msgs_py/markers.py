@@ -126,6 +126,7 @@ def _set_pose(pose, p, R):
 
 
 def _new_marker(ns: str, marker_id: int, kind: int, scale, color, frame: str):
+    # deferred: message classes only when markers are built (pure tools import this module)
     from visualization_msgs.msg import Marker
     m = Marker()
     m.header.frame_id = frame
@@ -137,6 +138,7 @@ def _new_marker(ns: str, marker_id: int, kind: int, scale, color, frame: str):
 
 
 def _marker_type(kind: str) -> int:
+    # deferred: message classes only when markers are built (pure tools import this module)
     from visualization_msgs.msg import Marker
     return {'box': Marker.CUBE, 'cylinder': Marker.CYLINDER, 'sphere': Marker.SPHERE,
             'mesh': Marker.MESH_RESOURCE}[kind]
@@ -170,6 +172,7 @@ _AXES = (  # arrow marker points along its local +x: rotations taking +x to the 
 def goal_markers(position, rotation=None, t: float = 0.0, frame: str = FRAME,
                  ns: str = 'goal') -> list:
     """A sphere at the goal and, when ``rotation`` is given, its x/y/z axes as arrows."""
+    # deferred: message classes only when markers are built (pure tools import this module)
     from visualization_msgs.msg import Marker
     p = np.asarray(position, dtype=float)
     sphere = _new_marker(ns, 0, Marker.SPHERE, (2 * GOAL_RADIUS,) * 3, GOAL_COLOR, frame)
@@ -189,6 +192,7 @@ def goal_markers(position, rotation=None, t: float = 0.0, frame: str = FRAME,
 
 def trail_marker(points, t: float = 0.0, frame: str = FRAME, ns: str = 'trail'):
     """A LINE_STRIP through ``points`` (N x 3)."""
+    # deferred: message classes only when markers are built (pure tools import this module)
     from geometry_msgs.msg import Point
     from visualization_msgs.msg import Marker
     m = _new_marker(ns, 0, Marker.LINE_STRIP, (TRAIL_WIDTH, 0.0, 0.0), TRAIL_COLOR, frame)
@@ -198,6 +202,7 @@ def trail_marker(points, t: float = 0.0, frame: str = FRAME, ns: str = 'trail'):
 
 
 def delete_markers(ns: str, ids, t: float = 0.0, frame: str = FRAME) -> list:
+    # deferred: message classes only when markers are built (pure tools import this module)
     from visualization_msgs.msg import Marker
     out = []
     for i in ids:
@@ -236,6 +241,7 @@ class RobotMarkers:
 
     def __init__(self, urdf_text: str, frame: str = FRAME, ee_link: str = 'end_effector',
                  trail_length: int = TRAIL_LENGTH, trail_min_step: float = TRAIL_MIN_STEP):
+        # deferred: message classes only when markers are built (pure tools import this module)
         from geometry_msgs.msg import Point
         from visualization_msgs.msg import MarkerArray
         self._Point = Point

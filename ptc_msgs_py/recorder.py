@@ -14,6 +14,8 @@ the ``mcap`` CLI read it):
 - zstd-compressed chunks of at most ``--chunk-size`` bytes (256 KiB) with message indexes, a
   summary (schemas, channels, statistics, chunk and metadata indexes) written on close;
 - a Metadata record ``ptc`` with ``--meta key=value`` settings and ``git_revision``.
+The file writer is :mod:`ptc_msgs_py.bag_writer`, the DDS queue profile
+:mod:`ptc_msgs_py.dds_queues`.
 
 Crash safety: a chunk is written to the file as soon as it is full (at 500 Hz x 13 topics,
 ~2.3 MB/s, that is every ~0.1 s), and at least every ``--flush-interval`` wall seconds (0.5 s)
@@ -34,175 +36,28 @@ from __future__ import annotations
 
 import argparse
 import collections
-import os
-import struct
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 
+from ptc_controller.core.paths import ensure_ament_prefix
 from ptc_msgs_py import definitions, topics
+from ptc_msgs_py.bag_writer import (CHUNK_SIZE, COMPRESSION, BagWriter, header_stamp_ns,
+                                    qos_profiles_yaml)
+from ptc_msgs_py.dds_queues import use_deep_dds_queues
+from ptc_msgs_py.rosnode import StopFlag, ros_context
 
-CHUNK_SIZE = 256 * 1024      # bytes of uncompressed chunk data before a chunk is written
 FLUSH_INTERVAL = 0.5         # wall seconds: the open chunk is written at least this often
 SUBSCRIPTION_DEPTH = 1000    # recorder-side history depth for volatile topics
 SPIN_TIMEOUT = 0.1          # wall seconds per executor wait (how fast a signal is seen)
 WRITER_POLL = 0.005          # wall seconds the writer thread sleeps when the queue is empty
-LIBRARY = 'ptc-record'
-
-COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-               'none': CompressionType.NONE}
-
-_STAMP = struct.Struct('<iI')
-_STAMP_BE = struct.Struct('>iI')
-
-
-def header_stamp_ns(data: bytes) -> int | None:
-    """Stamp [ns] of a CDR payload that starts with a builtin_interfaces/Time.
-
-    After the 4-byte encapsulation header (byte 1: 0x01 little endian, 0x00 big endian) come
-    ``int32 sec`` and ``uint32 nanosec``.
-    """
-    if len(data) < 12:
-        return None
-    sec, nsec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
-
-
-# -- QoS as rosbag2 stores it --------------------------------------------------------------
-
-def _duration_yaml(duration) -> list[str]:
-    ns = int(getattr(duration, 'nanoseconds', duration))
-    return [f'    sec: {ns // 1_000_000_000}', f'    nsec: {ns % 1_000_000_000}']
-
-
-def _policy(value) -> str:
-    name = getattr(value, 'name', str(value))
-    return name.lower()
-
-
-def qos_profiles_yaml(profiles) -> str:
-    """rosbag2's ``offered_qos_profiles`` text (rosbag2_storage::serialize_rclcpp_qos_vector).
-
-    ``profiles`` are rclpy QoSProfile objects (e.g. ``TopicEndpointInfo.qos_profile``). The
-    format is yaml-cpp's dump of a sequence of maps, policies as lower-case strings (bag
-    format version >= 9, Jazzy), durations as ``{sec, nsec}``.
-    """
-    profiles = list(profiles)
-    if not profiles:
-        return '[]'
-    lines = []
-    for p in profiles:
-        lines.append(f'- history: {_policy(p.history)}')
-        lines.append(f'  depth: {int(p.depth)}')
-        lines.append(f'  reliability: {_policy(p.reliability)}')
-        lines.append(f'  durability: {_policy(p.durability)}')
-        lines.append('  deadline:')
-        lines += _duration_yaml(p.deadline)
-        lines.append('  lifespan:')
-        lines += _duration_yaml(p.lifespan)
-        lines.append(f'  liveliness: {_policy(p.liveliness)}')
-        lines.append('  liveliness_lease_duration:')
-        lines += _duration_yaml(p.liveliness_lease_duration)
-        lines.append(f'  avoid_ros_namespace_conventions: '
-                     f'{"true" if p.avoid_ros_namespace_conventions else "false"}')
-    return '\n'.join(lines)
-
-
-# -- the file writer (no ROS needed) -------------------------------------------------------
-
-class BagWriter:
-    """An MCAP file in rosbag2's layout; also used to write synthetic recordings in tests.
-
-    Not thread-safe: one thread writes.
-    """
-
-    def __init__(self, path, *, chunk_size: int = CHUNK_SIZE, compression: str = 'zstd'):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, 'wb')
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=COMPRESSION[compression])
-        import mcap
-        self._writer.start(profile='ros2',
-                           library=f'{LIBRARY} mcap-python/{getattr(mcap, "__version__", "?")}')
-        self._file.flush()
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
-        self.counts: dict[str, int] = collections.Counter()
-        self.closed = False
-        # mcap 1.6's Writer has no public "end the open chunk now"; its private method does it.
-        self._finalize_chunk = getattr(self._writer, '_Writer__finalize_chunk', None)
-
-    def schema(self, type_name: str) -> int:
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                type_name, 'ros2msg', definitions.full_definition(type_name).encode())
-        return self._schemas[type_name]
-
-    def channel(self, topic: str, type_name: str, offered_qos: str = '',
-                type_hash: str = '') -> int:
-        """The channel id of ``topic`` (registered on first use with rosbag2's metadata)."""
-        if topic not in self._channels:
-            metadata = {'offered_qos_profiles': offered_qos}
-            if type_hash:
-                metadata['topic_type_hash'] = type_hash
-            self._channels[topic] = self._writer.register_channel(
-                topic, 'cdr', self.schema(type_name), metadata)
-        return self._channels[topic]
-
-    def has_channel(self, topic: str) -> bool:
-        return topic in self._channels
-
-    def write(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
-              sequence: int = 0) -> None:
-        self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
-
-    def write_message(self, topic: str, msg, log_time: int, publish_time: int | None = None,
-                      type_name: str | None = None) -> None:
-        """Serialize an rclpy message and write it (convenience for tests and tools)."""
-        from rclpy.serialization import serialize_message
-        if type_name is None:
-            type_name = topics.BY_NAME[topic].type if topic in topics.BY_NAME else _type_of(msg)
-        data = serialize_message(msg)
-        if publish_time is None:
-            stamp = header_stamp_ns(data) if definitions.starts_with_stamp(type_name) else None
-            publish_time = log_time if stamp is None else stamp
-        self.counts[topic] += 1
-        self.write(self.channel(topic, type_name), log_time, data, publish_time,
-                   self.counts[topic])
-
-    def add_metadata(self, name: str, data: dict) -> None:
-        self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
-        self._file.flush()
-
-    def flush(self) -> None:
-        """Write the open chunk (if any) and hand the bytes to the OS."""
-        if self._finalize_chunk is not None:
-            self._finalize_chunk()
-        self._file.flush()
-
-    def close(self) -> None:
-        if not self.closed:
-            self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
-            self.closed = True
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-def _type_of(msg) -> str:
-    module = type(msg).__module__.split('.')  # e.g. sensor_msgs.msg._joint_state
-    return f'{module[0]}/msg/{type(msg).__name__}'
 
 
 # -- the ROS node ---------------------------------------------------------------------------
@@ -223,7 +78,6 @@ class Recorder:
 
     def __init__(self, node, writer: BagWriter, topic_list, *, depth=SUBSCRIPTION_DEPTH,
                  flush_interval=FLUSH_INTERVAL):
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         self.node, self.writer = node, writer
         self.flush_interval = flush_interval
         self.flushes = 0
@@ -325,65 +179,6 @@ class Recorder:
         return {name: (s.received, s.written) for name, s in self.states.items()}
 
 
-# -- DDS receive buffers ----------------------------------------------------------------------
-
-# Fast DDS's shared-memory transport queues at most 512 incoming messages per participant port
-# by default (~80 ms of the ~26 messages per 2 ms control step); a recorder starved of CPU for
-# longer than that (2 cores shared by sim, controller and recorder) loses whole bursts, which the
-# publishers' KEEP_LAST 10 history cannot resend. The recorder's own participant therefore gets
-# a deep port queue and a larger segment (its publishers and QoS are unchanged).
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by ptc record: deep shared-memory receive queue for the recorder's participant -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>ptc_record_shm</transport_id>
-      <type>SHM</type>
-      <segment_size>{segment}</segment_size>
-      <port_queue_capacity>{queue}</port_queue_capacity>
-    </transport_descriptor>
-    <transport_descriptor>
-      <transport_id>ptc_record_udp</transport_id>
-      <type>UDPv4</type>
-    </transport_descriptor>
-  </transport_descriptors>
-  <participant profile_name="ptc_record" is_default_profile="true">
-    <rtps>
-      <userTransports>
-        <transport_id>ptc_record_shm</transport_id>
-        <transport_id>ptc_record_udp</transport_id>
-      </userTransports>
-      <useBuiltinTransports>false</useBuiltinTransports>
-    </rtps>
-  </participant>
-</profiles>
-"""
-SHM_PORT_QUEUE = 16384          # messages (default 512)
-SHM_SEGMENT = 16 * 1024 * 1024  # bytes (default 512 KiB)
-PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-
-
-def use_deep_dds_queues() -> str | None:
-    """Point this process's Fast DDS at :data:`FASTDDS_PROFILE` (before rclpy.init).
-
-    Skipped when the user already chose a profile file or another RMW; returns the path used.
-    """
-    import tempfile
-    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return None
-    if any(os.environ.get(var) for var in PROFILE_VARS):
-        return None
-    text = FASTDDS_PROFILE.format(segment=SHM_SEGMENT, queue=SHM_PORT_QUEUE)
-    path = Path(tempfile.gettempdir()) / f'ptc_record_fastdds_{os.getuid()}.xml'
-    if not path.is_file() or path.read_text() != text:
-        tmp = path.with_name(f'{path.name}.{os.getpid()}')
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    for var in PROFILE_VARS:
-        os.environ[var] = str(path)
-    return str(path)
-
-
 # -- command line ---------------------------------------------------------------------------
 
 def git_revision() -> str:
@@ -450,32 +245,28 @@ def parse_args(argv):
     ap.add_argument('--default-dds-queues', dest='deep_queues', action='store_false',
                     help="keep Fast DDS's default shared-memory receive queue (512 messages) "
                          'instead of a 16384-message one')
-    from rclpy.utilities import remove_ros_args
     return ap.parse_args(remove_ros_args(['ptc record'] + list(argv))[1:])
 
 
 def _make_executor(kind, context):
     if kind == 'events':
         try:
+            # deferred: rclpy.experimental may be missing; then the single-threaded one
             from rclpy.experimental import EventsExecutor
             return EventsExecutor(context=context)
         except ImportError:
             pass
-    from rclpy.executors import SingleThreadedExecutor
     return SingleThreadedExecutor(context=context)
 
 
 def main(argv=None) -> int:
-    from ptc_controller.core.paths import ensure_ament_prefix
     ensure_ament_prefix()
     args = parse_args(sys.argv[1:] if argv is None else argv)
     meta = parse_meta(args.meta)
     topic_list = resolve_topics(args.topics)
 
     profile = use_deep_dds_queues() if args.deep_queues else None
-    from ptc_msgs_py.rosnode import StopFlag, ros_context
     stop = StopFlag().install()
-    from rclpy.parameter import Parameter
 
     wall_start, cpu_start = time.monotonic(), time.process_time()
     writer = BagWriter(args.output, chunk_size=args.chunk_size, compression=args.compression)
@@ -502,10 +293,8 @@ def main(argv=None) -> int:
         try:
             while not stop:
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT)
-        except Exception as exc:
-            from rclpy.executors import ExternalShutdownException
-            if not isinstance(exc, ExternalShutdownException):
-                raise
+        except ExternalShutdownException:
+            pass
         recorder.register_silent_topics()
         executor.shutdown(timeout_sec=2.0)
         recorder.finish()

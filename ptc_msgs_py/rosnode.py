@@ -9,6 +9,9 @@ import signal
 import threading
 import time
 
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+
 LOG_THROTTLE = 2.0  # wall seconds between repeated warnings of one kind
 
 
@@ -39,8 +42,6 @@ def ros_context(node_name, args=None, **node_kwargs):
     rclpy's own signal handlers are disabled (``signal_handler_options=NO``) so the
     StopFlag above decides how a node stops.
     """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
     context = rclpy.Context()
     rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(node_name, context=context, **node_kwargs)

@@ -5,6 +5,7 @@ QoS is reliable / volatile / depth 10 everywhere (what ``ros2 topic pub/echo`` u
 Diagnostic vectors are ``sensor_msgs/JointState``: a stamped, named vector that Foxglove
 plots by name (``/ptc/task_error.position[3]``) and that needs no custom message package.
 """
+import importlib
 from dataclasses import dataclass
 
 COORDS = ('x', 'y', 'z', 'qx', 'qy', 'qz')  # pose-task coordinates: position, quaternion vec
@@ -49,7 +50,8 @@ BY_NAME = {t.name: t for t in ALL}
 
 
 def qos(topic: Topic):
-    """The rclpy QoS profile of ``topic`` (imports rclpy lazily)."""
+    """The rclpy QoS profile of ``topic``."""
+    # deferred: pure tools (figures, metrics) use the topic table without ROS
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=1 if topic.transient_local else 10,
@@ -60,6 +62,5 @@ def qos(topic: Topic):
 
 def message_class(type_name: str):
     """'sensor_msgs/msg/JointState' -> the generated Python class."""
-    import importlib
     package, _, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)

@@ -324,8 +324,8 @@ def run_lockstep(sim, executor, stop, duration):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     sim.log.warn('lockstep', f'lockstep: no command within '
-                                 f'{sim.config.lockstep_timeout:.3f} s wall at t={sim.world.time:.3f}'
-                                 ' s; stepping on')
+                                 f'{sim.config.lockstep_timeout:.3f} s wall at '
+                                 f't={sim.world.time:.3f} s; stepping on')
                     break
                 executor.spin_once(timeout_sec=remaining)
         sim.step()

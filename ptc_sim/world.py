@@ -41,7 +41,8 @@ import numpy as np
 import pybullet as p
 
 from ptc_controller.core import actuation, paths, robot
-from ptc_controller.core.robot import EE_FRAME, JOINT_NAMES, PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
+from ptc_controller.core.robot import (EE_FRAME, JOINT_NAMES, PERIOD_S, REJECT_FACTOR,
+                                      TORQUE_LIMIT_NM)
 
 GRAVITY = -9.81
 # brake damping D [N s/m, N m s/rad] per generalized coordinate: -D qd, then clamped

@@ -3,7 +3,12 @@ import argparse
 import sys
 import time
 
+from geometry_msgs.msg import PoseStamped
+from rclpy.duration import Duration
+
+from ptc_msgs_py.conversions import fill_pose
 from ptc_msgs_py.rosnode import ros_context
+from ptc_msgs_py.topics import GOAL, qos
 
 
 def parse_args(argv):
@@ -23,12 +28,6 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.duration import Duration
-
-    from ptc_msgs_py.conversions import fill_pose
-    from ptc_msgs_py.topics import GOAL, qos
-
     with ros_context('ptc_goal') as node:
         pub = node.create_publisher(PoseStamped, args.topic, qos(GOAL))
         deadline = time.monotonic() + args.timeout

@@ -17,13 +17,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from test_robustness import CEILING, LIMIT, make_controller_node
+from test_robustness import CEILING, LIMIT, make_controller_node, on_state
 
 from ptc_controller.core import cases
 
 from ptc_controller.core import gains as params
 from ptc_controller.node import settings as node_settings
 from ptc_controller.core.robot import JOINT_NAMES
+from ptc_msgs_py.fastpath import MESSAGE_PATHS
 from ptc_msgs_py.conversions import (QUATERNION_NORM_TOLERANCE, JointStateReader,
                                      command_from_msg, goal_from_msg)
 
@@ -138,11 +139,12 @@ def test_command_is_clamped_or_rejected_whole(data):
 NODE = {}
 
 
-def controller_node():
-    """One node per test session (model loading is the slow part); reset between examples."""
-    if 'ctl' not in NODE:
-        NODE['ctl'], NODE['fake'] = make_controller_node()
-    ctl, fake = NODE['ctl'], NODE['fake']
+def controller_node(messages):
+    """One node per message path and test session (model loading is the slow part); reset
+    between examples."""
+    if messages not in NODE:
+        NODE[messages] = make_controller_node(messages=messages)
+    ctl, fake = NODE[messages]
     ctl.controller.hold()
     ctl.last_t = ctl.clock_t = ctl.last_wall = ctl.pending_goal = None
     for pub in fake.pubs.values():
@@ -173,13 +175,16 @@ def event_streams(draw):
     return events
 
 
+@pytest.mark.parametrize('messages', MESSAGE_PATHS)
 @settings(max_examples=150, **SETTINGS)
-@given(event_streams())
-def test_controller_callbacks_never_raise_never_publish_bad_torque(events):
-    """...and the node recovers: sane states after the stream are answered again."""
+@given(events=event_streams())
+def test_controller_callbacks_never_raise_never_publish_bad_torque(messages, events):
+    """...and the node recovers: sane states after the stream are answered again. On the CDR
+    path the states arrive as raw bytes, so the bytes parser sees every malformed state."""
     from test_robustness import joint_state
-    ctl, fake = controller_node()
-    callbacks = {'state': ctl.on_state, 'goal': ctl.on_goal, 'clock': ctl.on_clock}
+    ctl, fake = controller_node(messages)
+    callbacks = {'state': lambda msg: on_state(ctl, msg), 'goal': ctl.on_goal,
+                 'clock': ctl.on_clock}
     states = 0
     for kind, msg in events:
         callbacks[kind](msg)                       # an exception here fails the property
@@ -193,7 +198,7 @@ def test_controller_callbacks_never_raise_never_publish_bad_torque(events):
     answered = []
     for k in range(5):
         n = len(published)
-        ctl.on_state(joint_state(t + 0.002 * k, q0))
+        on_state(ctl, joint_state(t + 0.002 * k, q0))
         answered.append(len(published) > n)
     assert all(answered[2:]), (answered, fake.logger.text()[-600:])
     assert np.isfinite(published[-1]).all() and np.abs(published[-1]).max() <= CEILING

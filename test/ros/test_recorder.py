@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).parents[1]))
 import rosutil  # noqa: E402
 
 from ptc_msgs_py import bag, definitions, topics  # noqa: E402
-from ptc_msgs_py.recorder import BagWriter, header_stamp_ns, qos_profiles_yaml  # noqa: E402
+from ptc_msgs_py.bag_writer import BagWriter, header_stamp_ns, qos_profiles_yaml  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 T0_NS = 1_000_000_000_000          # sim time of the first message: 1000 s (far from wall time)
@@ -248,7 +248,7 @@ def test_record_500hz_all_topics(tmp_path, recorder_children):
     signals.mkdir()
     env = os.environ.copy()
     env['PYTHONPATH'] = os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')]).rstrip(os.pathsep)
-    from ptc_msgs_py import recorder as recorder_module
+    from ptc_msgs_py import dds_queues as recorder_module
     for var in recorder_module.PROFILE_VARS:
         env.pop(var, None)
     saved = {var: os.environ.pop(var, None) for var in recorder_module.PROFILE_VARS}
@@ -397,22 +397,22 @@ def test_background_start_stops_cleanly(tmp_path, probe, recorder_children, sig)
 
 
 def test_deep_dds_queue_profile(monkeypatch, tmp_path):
-    from ptc_msgs_py import recorder
+    from ptc_msgs_py import dds_queues
     monkeypatch.setattr('tempfile.gettempdir', lambda: str(tmp_path))
-    for var in recorder.PROFILE_VARS:
+    for var in dds_queues.PROFILE_VARS:
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    path = recorder.use_deep_dds_queues()
+    path = dds_queues.use_deep_dds_queues()
     assert path and Path(path).parent == tmp_path
     text = Path(path).read_text()
-    assert f'<port_queue_capacity>{recorder.SHM_PORT_QUEUE}</port_queue_capacity>' in text
+    assert f'<port_queue_capacity>{dds_queues.SHM_PORT_QUEUE}</port_queue_capacity>' in text
     import xml.etree.ElementTree as ET
     ET.fromstring(text)  # well-formed
-    assert all(os.environ[var] == path for var in recorder.PROFILE_VARS)
+    assert all(os.environ[var] == path for var in dds_queues.PROFILE_VARS)
     # a user's own profile, or another RMW, is left alone
     monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/elsewhere.xml')
-    assert recorder.use_deep_dds_queues() is None
+    assert dds_queues.use_deep_dds_queues() is None
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE')
     monkeypatch.delenv('FASTDDS_DEFAULT_PROFILES_FILE')
     monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')
-    assert recorder.use_deep_dds_queues() is None
+    assert dds_queues.use_deep_dds_queues() is None
