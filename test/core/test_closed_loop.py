@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from ptc_controller.tools.gain_derivation import closed_loop, errors_at
 from ptc_controller.core.gains import Gains, load_gains
+from ptc_controller.core.model import RobotModel
+from ptc_controller.tools.gain_derivation import closed_loop, errors_at
 
 T_F = 4.0
 BOUND_P, BOUND_Q = 1e-3, 1e-3
@@ -32,7 +33,6 @@ def report(name, r):
 
 
 def hard_limit_margin(r):
-    from ptc_controller.core.model import RobotModel
     m = RobotModel()
     q = r['q'][:, 3:]
     return np.minimum(q - m.lower[3:], m.upper[3:] - q).min(axis=0)
