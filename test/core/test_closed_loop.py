@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from ptc_controller.core.gains import Gains, load_gains
+from ptc_controller.core.gains import load_gains
 from ptc_controller.core.model import RobotModel
 from ptc_controller.tools.gain_derivation import closed_loop, errors_at
 
