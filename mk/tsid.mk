@@ -1,4 +1,4 @@
-# TSID, the benchmarks' peer (optional; not part of `make test`).
+# TSID, the peer of the benchmarks and of its tests (`make test` and `make bench` install it).
 # Included from the top-level Makefile, which defines VENV, VPY and DEPS_STAMP.
 # $(TSID_BUILD_SCRIPT) prints exactly one line on stdout, the wheel's path (its logs go to
 # stderr; test/tools/test_build_tsid_wheel.py checks that contract).

@@ -163,16 +163,3 @@ def answered_stamp_ns(msg):
     except ValueError:
         return None
 
-
-# Moved to ptc_msgs_py.fastpath (issue 12); still reachable here for the callers not yet
-# updated. Resolved on first access: fastpath imports this module, so a top-level import
-# here would be a cycle.
-_MOVED_TO_FASTPATH = ('CdrMessage', 'JointStateBytesParser', 'JointStateView', 'clock_cdr',
-                      'command_cdr', 'joint_state_cdr', 'pose_stamped_cdr')
-
-
-def __getattr__(name):
-    if name in _MOVED_TO_FASTPATH:
-        from ptc_msgs_py import fastpath  # deferred: breaks the fastpath -> conversions cycle
-        return getattr(fastpath, name)
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -18,7 +18,7 @@ CORE_THIRD_PARTY = {'numpy', 'pinocchio', 'yaml'}
 MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 60
 # Report writers: long because they write one document top to bottom (issue 12 allows it).
-REPORT_WRITERS = {'write_report', 'findings', 'write_headline', 'report_sections'}
+REPORT_WRITERS = {'write_report', 'findings', 'run_details'}
 
 
 def modules():
@@ -159,7 +159,19 @@ def test_function_level_imports_say_why(path):
     """An import inside a function breaks a cycle or defers a heavy optional dependency, and
     a comment on its line or the line above says which."""
     lines = path.read_text().splitlines()
+
+    def explained(line):
+        """A comment on the line, or above it or above the block of imports it is part of."""
+        i = line - 1
+        if '#' in lines[i]:
+            return True
+        while i > 0 and (lines[i - 1].lstrip().startswith(('import ', 'from '))
+                         or not lines[i - 1].strip()):
+            i -= 1
+            if '#' in lines[i]:
+                return True
+        return i > 0 and '#' in lines[i - 1]
+
     silent = [f'{path.name}:{line}'
-              for name, line, inside in imports(path) if inside
-              and '#' not in lines[line - 1] and not lines[line - 2].lstrip().startswith('#')]
+              for name, line, inside in imports(path) if inside and not explained(line)]
     assert not sorted(set(silent)), f'function-level imports without a reason: {sorted(set(silent))}'

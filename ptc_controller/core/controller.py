@@ -43,8 +43,8 @@ from ptc_controller.core.rotations import quaternion_from_matrix
 from ptc_controller.core.stack import LevelStack
 from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.pose import PoseTask
-from ptc_controller.core.tasks.posture import Posture, posture_weight  # noqa: F401 (public)
-from ptc_controller.core.tracking import MAX_DT, PredefinedTimeTracking  # noqa: F401
+from ptc_controller.core.tasks.posture import Posture
+from ptc_controller.core.tracking import PredefinedTimeTracking
 
 # Goal plausibility (``goal_problem``; the node rejects such goals, README "Safety and bad
 # input"): the end-effector height is set by the arm alone (planar base), so a goal whose
@@ -123,7 +123,8 @@ class PredefinedTimeController:
     t_f = property(lambda self: self.tracking.t_f)
     e1i = property(lambda self: self.tracking.e1i)
     e2i = property(lambda self: self.tracking.e2i)
-    _deficit = property(lambda self: self.tracking._deficit)  # read by tools.gain_derivation
+    # the part of the last u_r the hierarchy could not realise (anti-windup input)
+    deficit = property(lambda self: self.tracking._deficit)
 
     # ------------------------------------------------------------------ goals
     def set_goal(self, t, position, quat_wxyz, q=None, qd=None):

@@ -282,7 +282,7 @@ def closed_loop(case, gains, model_scale=0.8, disturbance=True, duration=None, k
             if attr is not None:
                 ticks[key].append(getattr(r, attr))
         ticks['total'].append(r.timings['total'])
-        ticks['deficit'].append(ctl._deficit.copy())
+        ticks['deficit'].append(ctl.deficit.copy())
         if record is not None:
             record(k, r)
     n = int(round((duration if duration is not None else gains.t_s + 2.0) / dt))

@@ -14,6 +14,7 @@ import threading
 import time
 from pathlib import Path
 
+from ptc_msgs_py.dds_queues import use_deep_dds_queues
 from ptc_msgs_py.topics import message_class, qos
 
 PTC = str(Path(sys.prefix) / 'bin' / 'ptc')  # the installed command, as users run it
@@ -33,7 +34,6 @@ def isolate_environment(domain_id: int) -> None:
     os.environ['PYTHONUNBUFFERED'] = '1'
     # Deep Fast DDS shared-memory queues for every node of the run: a 500 Hz burst of
     # ~16 topics otherwise overflows the default port queue on the publisher side too.
-    from ptc_msgs_py.recorder import use_deep_dds_queues  # deferred: the recorder imports rclpy
     use_deep_dds_queues()
     prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     if sys.prefix not in prefixes:

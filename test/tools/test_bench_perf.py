@@ -136,7 +136,8 @@ def test_cdr_templates_deserialize_to_the_same_messages():
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-    from ptc_msgs_py import conversions as C
+    from ptc_msgs_py import conversions  # deferred: rclpy, for the ROS-side tests only
+    from ptc_msgs_py import fastpath as C
     for npos, nvel, neff, frame, n in ((8, 8, 8, '', 8), (6, 6, 0, '', 6), (0, 0, 9, 'x', 5),
                                        (5, 0, 0, 'world', 3), (10, 0, 0, 'ab', 1)):
         names = NAMES[:n]
@@ -145,7 +146,7 @@ def test_cdr_templates_deserialize_to_the_same_messages():
                                                      0.5 * np.arange(neff))
         ref = JointState()
         ref.header.frame_id, ref.name = frame, names
-        C.named_vector(ref, 12.345678901, position=np.arange(npos),
+        conversions.named_vector(ref, 12.345678901, position=np.arange(npos),
                        velocity=-np.arange(nvel), effort=0.5 * np.arange(neff))
         assert deserialize_message(m.payload(), JointState) == ref
         # the raw parser reads both our bytes and rclpy's own serialization
@@ -157,26 +158,26 @@ def test_cdr_templates_deserialize_to_the_same_messages():
             assert (v.header.stamp.sec, v.header.stamp.nanosec) == (12, ref.header.stamp.nanosec)
     p = C.pose_stamped_cdr().stamp(3.5)
     p.position[:], p.orientation[:] = (1, 2, 3), (0.1, 0.2, 0.3, 0.9)
-    assert deserialize_message(p.payload(), PoseStamped) == C.fill_pose(
+    assert deserialize_message(p.payload(), PoseStamped) == conversions.fill_pose(
         PoseStamped(), 3.5, (1, 2, 3), (0.9, 0.1, 0.2, 0.3))
     ref = Clock()
-    C.sec_to_stamp(7.25, ref.clock)
+    conversions.sec_to_stamp(7.25, ref.clock)
     assert deserialize_message(C.clock_cdr().stamp(7.25).payload(), Clock) == ref
     cmd = C.command_cdr()
     cmd.data[:] = 1.5 * np.arange(9)
     back = deserialize_message(cmd.set_answered(12_345_678_901).payload(), Float64MultiArray)
-    ref = Float64MultiArray(data=C.doubles(1.5 * np.arange(9)))
+    ref = Float64MultiArray(data=conversions.doubles(1.5 * np.arange(9)))
     ref.layout.dim = [MultiArrayDimension(label='stamp=0000000012.345678901', size=9,
                                           stride=9)]
-    assert back == ref and C.answered_stamp_ns(back) == 12_345_678_901
-    assert C.answered_stamp_ns(Float64MultiArray(data=[0.0] * 9)) is None
+    assert back == ref and conversions.answered_stamp_ns(back) == 12_345_678_901
+    assert conversions.answered_stamp_ns(Float64MultiArray(data=[0.0] * 9)) is None
 
 
 def test_parser_falls_back_for_other_layouts():
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from ptc_msgs_py import conversions as C
+    from ptc_msgs_py import fastpath as C  # deferred: rclpy, for the ROS-side tests only
     parser = C.JointStateBytesParser()
     a = C.joint_state_cdr(NAMES, 8, 8, 8).stamp(1.0).payload()
     assert isinstance(parser.parse(a), C.JointStateView)

@@ -14,7 +14,7 @@ ensure_ament_prefix()
 
 from ptc_controller.tools import figures  # noqa: E402
 from ptc_msgs_py import topics as T  # noqa: E402
-from ptc_msgs_py.recorder import BagWriter  # noqa: E402
+from ptc_msgs_py.bag_writer import BagWriter  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 T_I, T_S = 1.0, 4.0

@@ -109,6 +109,15 @@ def targets(name, m):
     return t
 
 
+def _paper_gains_summary(paper, needed, paper_run):
+    """The paper's gains against the bounds measured with the derived ones."""
+    return {'k1': list(paper.k1), 'k2': list(paper.k2),
+            'k2_needed_for_bounds_measured_with_derived_gains': needed.tolist(),
+            'covered': [bool(v) for v in np.array(paper.k2) >= needed],
+            'run_with_paper_gains': {k: paper_run[k] for k in
+                                     ('e_p_tf_m', 'e_Q_tf', 'L_measured', 'M_measured')}}
+
+
 def gains_check(progress=print):
     """Re-derive in-process and verify the committed 'derived' set against bounds measured in
     a run made with it; also the paper's gains against the same bounds."""
@@ -127,7 +136,6 @@ def gains_check(progress=print):
     k1, k2 = np.array(cg.k1), np.array(cg.k2)
     errs = G.errors_at(run, cg.t_s)
     covered = G.satisfies(k1, k2, meas['M'], meas['L'], cg.t_s, b_min, margin)
-    paper_meas = fresh['history'][0]
     paper_needed = np.maximum(G.k2_lower_bound(np.array(paper.k1), meas['M'], b_min),
                               G.heuristic_k2(meas['L'], paper.t_s, b_min))
     out = {
@@ -156,12 +164,7 @@ def gains_check(progress=print):
                              'covered': fresh['covered'],
                              'derivations': len(fresh['history']) - 1,
                              'history': fresh['history']},
-        'paper_gains': {'k1': list(paper.k1), 'k2': list(paper.k2),
-                        'k2_needed_for_bounds_measured_with_derived_gains': paper_needed.tolist(),
-                        'covered': [bool(v) for v in np.array(paper.k2) >= paper_needed],
-                        'run_with_paper_gains': {k: paper_meas[k] for k in
-                                                 ('e_p_tf_m', 'e_Q_tf', 'L_measured',
-                                                  'M_measured')}},
+        'paper_gains': _paper_gains_summary(paper, paper_needed, fresh['history'][0]),
         'wall_s': time.perf_counter() - wall0,
     }
     if fresh['k2'] is not None:
