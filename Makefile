@@ -39,10 +39,10 @@ demo: install
 
 # TSID (the benchmarks' peer) is part of the test set-up: its comparisons are tested too. The
 # first build takes 5-10 min on 2 cores; the wheel is cached outside the repository
-# (PTC_WHEEL_CACHE), so later runs install it in seconds. ci_guards: no child process
-# outlives the run; with CI=true a skipped test fails it; -rs prints every skip's reason.
+# (PTC_WHEEL_CACHE), so later runs install it in seconds. test/ci_guards.py: no child
+# process outlives the run; with CI=true a skipped test fails it; -rs prints skip reasons.
 test: install tsid
-	PYTHONPATH=test $(VPY) -m pytest -p ci_guards -rs test $(PYTEST_ARGS)
+	$(VPY) -m pytest -rs test $(PYTEST_ARGS)
 
 bench: install tsid
 	$(PTC) bench paper --out $(BENCH_OUT)/paper

@@ -7,6 +7,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import rosutil  # noqa: E402
 
+# no child outlives the run; with CI=true no test may skip (see ci_guards.py)
+pytest_plugins = ['ci_guards']
+
 DOMAIN_ID = rosutil.choose_domain_id()
 rosutil.isolate_environment(DOMAIN_ID)
 

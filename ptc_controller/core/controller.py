@@ -40,7 +40,7 @@ import numpy as np
 from ptc_controller.core import actuation
 from ptc_controller.core.robot import ARM
 from ptc_controller.core.rotations import quaternion_from_matrix
-from ptc_controller.core.stack import LevelStack
+from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import Posture

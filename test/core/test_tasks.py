@@ -12,7 +12,7 @@ from ptc_controller.core.gains import Gains
 from ptc_controller.core.hierarchy import solve_hierarchy
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import JOINT_NAMES
-from ptc_controller.core.stack import LevelStack
+from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.base import Level, LevelReport, Task, unit_rows_t
 
 N = 8

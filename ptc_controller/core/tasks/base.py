@@ -5,11 +5,11 @@ model.ModelTerms). The level asks, in the controller's model, for the task accel
 
     e'' = J qdd + J' qd = target        (eq. 14: e'' = J A^-1 tau + mu, mu = -J A^-1 b + J' qd)
 
-and the controller solves the ordered list of levels by eq. 16 / 33 (core/stack.py). Two
+and the controller solves the ordered list of levels by eq. 16 / 33 (core/level_stack.py). Two
 general mechanisms make a level soft without a special case in the hierarchy:
 
 - per-row ``activation`` a_j in [0, 1] (None: every row 1): rows at 0 are absent, rows at 1
-  are strict, rows in between enter through Mansard's continuous inverse (core/stack.py),
+  are strict, rows in between enter through Mansard's continuous inverse (core/level_stack.py),
   e.g. the joint-limit rows of eq. 28 with a smooth alpha_j;
 - a level ``weight`` w in [0, 1]: tau = w tau(with the level) + (1 - w) tau(without it),
   e.g. the posture level released near a pose singularity.

@@ -23,7 +23,7 @@ is 10 % of the range), so each joint has at most one active side and one activat
 
 Each row is handed to the hierarchy with its activation a_j (tasks/base.Level), and the
 hierarchy is evaluated as the activation-weighted combination over the active-set
-combinations (Mansard's continuous inverse, core/stack.py): the torque is continuous when a
+combinations (Mansard's continuous inverse, core/level_stack.py): the torque is continuous when a
 limit enters or leaves the active set; 2^|T| solves while |T| joints are in transition
 (usually 0 or 1).
 """
