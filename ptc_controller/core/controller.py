@@ -1,7 +1,7 @@
 """The predefined-time hierarchical controller: one ``step(t, q, qd)`` per control tick.
 
 The controller walks an ordered list of tasks (``tasks``, highest priority first; tasks/base.py
-is the interface): each hands its level to the stack solver (stack.py) in the same shape.
+is the interface): each hands its level to the stack solver (level_stack.py) in the same shape.
 
 Pipeline per tick (paper eq. 33 plus a posture level):
   model     A, b, EE pose, J, J' qd                                  (model.RobotModel)
@@ -9,7 +9,7 @@ Pipeline per tick (paper eq. 33 plus a posture level):
             pose error e_r, J_r, J_r' qd (eq. 30-32) with the TBG references (eq. 2-4) and
             the task input u_r (eq. 6, or the PD-like law; tracking.py); posture target
   hierarchy tau (8,) by eq. 16/33 with the A-weighted inverses and the smooth
-            active-set combination of rows in transition (stack.py)
+            active-set combination of rows in transition (level_stack.py)
   mapping   9 actuator torques, inverse of eq. 26                     (actuation.py)
 
 Goals and windows. ``set_goal(t, p, Q)`` starts a TBG window at t_i = t (t_f = t + t_s). The

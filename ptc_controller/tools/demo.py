@@ -20,7 +20,6 @@ from ptc_controller.tools.stack import CASE_SETTINGS, START_TIMEOUT_S, Scenario,
 from ptc_msgs_py import topics as T
 
 AFTER_TF_S = 2.0
-CASE_DEFAULTS = CASE_SETTINGS  # the name this module had for the one table (stack.py)
 WATCH = (T.JOINT_STATES, T.WINDOW, T.TASK_ERROR, T.COMMANDS)
 
 
