@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 import yaml
 from geometry_msgs.msg import PoseStamped
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from support import joint_state
 from test_robustness import CEILING, LIMIT, make_controller_node, on_state
 
 from ptc_controller.core import cases
@@ -93,46 +94,168 @@ def goals(draw):
 
 
 # ------------------------------------------------------------------ the pure validators
+# Each validator is judged against an oracle written from the README's rules, in the
+# validator's order of checks: a message is accepted exactly when the oracle finds no
+# problem (so a validator rejecting everything fails), accepted values are the message's
+# own (finite, in the controller's joint order, quaternion normalised), and a rejection
+# carries the kind of the first problem the oracle finds.
+
+def expected_state_problem(msg):
+    names = list(msg.name)
+    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+        return 'lengths', 'arrays disagree'
+    if any(j not in names for j in JOINT_NAMES):
+        return 'names', 'lacks joints'
+    if len(set(names)) != len(names):
+        return 'names', 'duplicate'
+    idx = [names.index(j) for j in JOINT_NAMES]
+    values = [msg.position[i] for i in idx] + [msg.velocity[i] for i in idx]
+    if not all(math.isfinite(v) for v in values):
+        return 'nonfinite', 'non-finite'
+    return None
+
+
+@st.composite
+def valid_joint_states(draw):
+    """Well-formed /joint_states: every controller joint once, in any order, among up to two
+    extra joints (whose values may be anything), finite values, any stamp."""
+    extra = draw(st.lists(st.sampled_from(['wheel_fl', 'gripper', 'base_x ', 'x']),
+                          max_size=2, unique=True))
+    names = draw(st.permutations(list(JOINT_NAMES) + extra))
+    finite = st.floats(-1e6, 1e6)
+    msg = JointState()
+    msg.name = names
+    msg.position = [draw(any_float if n in extra else finite) for n in names]
+    msg.velocity = [draw(any_float if n in extra else finite) for n in names]
+    set_stamp(msg.header.stamp, draw(stamps))
+    return msg
+
+
+def check_state_verdict(reader, msg):
+    expected = expected_state_problem(msg)
+    try:
+        t, q, qd = reader.read(msg)
+    except ValueError as exc:
+        assert expected is not None, f'valid state rejected: {exc}'
+        kind, words = expected
+        assert getattr(exc, 'kind', None) == kind and words in str(exc), (expected, exc)
+        return False
+    assert expected is None, f'accepted a state with {expected}'
+    names = list(msg.name)
+    assert q.dtype == qd.dtype == np.float64 and q.shape == qd.shape == (8,)
+    assert q.tolist() == [msg.position[names.index(j)] for j in JOINT_NAMES]
+    assert qd.tolist() == [msg.velocity[names.index(j)] for j in JOINT_NAMES]
+    assert np.isfinite(q).all() and np.isfinite(qd).all()
+    assert t == msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+    return True
+
+
 @settings(max_examples=300, **SETTINGS)
 @given(joint_states())
-def test_reader_returns_clean_arrays_or_raises_value_error(msg):
+def test_reader_verdict_matches_the_rules(msg):
+    check_state_verdict(JointStateReader(JOINT_NAMES), msg)
+
+
+@settings(max_examples=200, **SETTINGS)
+@given(st.lists(st.one_of(valid_joint_states(), joint_states()), min_size=1, max_size=6))
+def test_reader_accepts_every_valid_state_in_any_sequence(msgs):
+    """One reader for a whole stream (it caches the name order of the last state): a valid
+    state is accepted with its own values whatever came before."""
+    reader = JointStateReader(JOINT_NAMES)
+    for msg in msgs:
+        check_state_verdict(reader, msg)
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(valid_joint_states())
+def test_valid_state_is_accepted(msg):
+    assert check_state_verdict(JointStateReader(JOINT_NAMES), msg)
+
+
+def expected_goal_problem(msg):
+    if msg.header.frame_id not in ('', 'world'):
+        return 'frame'
+    p, o = msg.pose.position, msg.pose.orientation
+    values = [p.x, p.y, p.z, o.w, o.x, o.y, o.z]
+    if not all(math.isfinite(v) for v in values):
+        return 'nonfinite'
+    norm = math.hypot(o.w, o.x, o.y, o.z)                 # (no overflow for huge values)
+    if not abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE:
+        return 'quaternion'
+    return None
+
+
+@st.composite
+def valid_goals(draw):
+    msg = PoseStamped()
+    msg.header.frame_id = draw(st.sampled_from(['world', '']))
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (draw(st.floats(-1e6, 1e6)) for _ in range(3))
+    quat = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
+    assume(np.linalg.norm(quat) > 1e-3)
+    quat = quat / np.linalg.norm(quat) * draw(st.floats(1 - 0.049, 1 + 0.049))
+    o.w, o.x, o.y, o.z = (float(v) for v in quat)
+    set_stamp(msg.header.stamp, draw(stamps))
+    return msg
+
+
+def check_goal_verdict(msg):
+    expected = expected_goal_problem(msg)
     try:
-        t, q, qd = JointStateReader(JOINT_NAMES).read(msg)
+        p, quat = goal_from_msg(msg)
     except ValueError as exc:
-        assert str(exc) and getattr(exc, 'kind', None)
-        return
-    assert q.shape == qd.shape == (8,) and np.isfinite(q).all() and np.isfinite(qd).all()
-    assert math.isfinite(t)
+        assert expected is not None, f'valid goal rejected: {exc}'
+        assert getattr(exc, 'kind', None) == expected, (expected, exc)
+        return False
+    assert expected is None, f'accepted a goal with problem {expected}'
+    pm, o = msg.pose.position, msg.pose.orientation
+    assert p.tolist() == [pm.x, pm.y, pm.z]
+    raw = np.array([o.w, o.x, o.y, o.z])
+    np.testing.assert_allclose(quat, raw / np.linalg.norm(raw), rtol=0, atol=1e-15)
+    assert np.linalg.norm(quat) == pytest.approx(1.0, abs=1e-12)
+    return True
 
 
 @settings(max_examples=300, **SETTINGS)
 @given(goals())
-def test_goal_is_finite_unit_or_raises_value_error(msg):
-    try:
-        p, quat = goal_from_msg(msg)
-    except ValueError as exc:
-        assert str(exc) and getattr(exc, 'kind', None)
-        return
-    assert msg.header.frame_id in ('', 'world')
-    assert np.isfinite(p).all() and np.linalg.norm(quat) == pytest.approx(1.0, abs=1e-12)
-    o = msg.pose.orientation
-    assert abs(math.sqrt(o.w**2 + o.x**2 + o.y**2 + o.z**2) - 1) <= QUATERNION_NORM_TOLERANCE
+def test_goal_verdict_matches_the_rules(msg):
+    check_goal_verdict(msg)
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(valid_goals())
+def test_valid_goal_is_accepted_and_normalised(msg):
+    assert check_goal_verdict(msg)
+
+
+def expected_command_problem(data):
+    if len(data) != 9:
+        return 'size'
+    if not all(math.isfinite(v) for v in data):
+        return 'nonfinite'
+    if any(abs(v) > CEILING for v in data):
+        return 'huge'
+    return None
 
 
 @settings(max_examples=300, **SETTINGS)
-@given(st.lists(st.one_of(any_float, big_float, st.floats(-250.0, 250.0)), max_size=12))
+@given(st.one_of(st.lists(st.one_of(any_float, big_float, st.floats(-250.0, 250.0)),
+                          max_size=12),
+                 st.lists(st.floats(-CEILING, CEILING), min_size=9, max_size=9)))
 def test_command_is_clamped_or_rejected_whole(data):
+    expected = expected_command_problem(data)
     try:
         tau, clamped = command_from_msg(Float64MultiArray(data=data), LIMIT)
     except ValueError as exc:
-        a = np.asarray(data, dtype=float)
-        assert a.shape != (9,) or not np.isfinite(a).all() or (np.abs(a) > CEILING).any()
-        assert getattr(exc, 'kind', None)
+        assert expected is not None, f'valid command rejected: {exc}'
+        assert getattr(exc, 'kind', None) == expected, (expected, exc)
         return
+    assert expected is None, f'accepted a command with problem {expected}'
     a = np.asarray(data)
-    assert len(data) == 9 and np.isfinite(tau).all() and np.abs(tau).max() <= LIMIT
+    assert tau.shape == (9,) and np.isfinite(tau).all() and np.abs(tau).max() <= LIMIT
     np.testing.assert_array_equal(clamped, np.abs(a) > LIMIT)
     np.testing.assert_array_equal(tau[~clamped], a[~clamped])
+    np.testing.assert_array_equal(tau[clamped], np.sign(a[clamped]) * LIMIT)
 
 
 # ------------------------------------------------------------------ the controller node
@@ -181,7 +304,6 @@ def event_streams(draw):
 def test_controller_callbacks_never_raise_never_publish_bad_torque(messages, events):
     """...and the node recovers: sane states after the stream are answered again. On the CDR
     path the states arrive as raw bytes, so the bytes parser sees every malformed state."""
-    from test_robustness import joint_state
     ctl, fake = controller_node(messages)
     callbacks = {'state': lambda msg: on_state(ctl, msg), 'goal': ctl.on_goal,
                  'clock': ctl.on_clock}
@@ -213,26 +335,68 @@ yaml_values = st.recursive(
     max_leaves=12)
 
 
-@settings(max_examples=200, **SETTINGS)
-@given(st.dictionaries(st.sampled_from(['controller', 'gains', 't_s', 'model_scale', 'topics',
-                                        'joint_names', 'actuator_names', 'k1']),
-                       yaml_values, max_size=4),
-       st.dictionaries(st.sampled_from(['k_fr', 'k1', 'k2', 'kp_limit', 'buffer_fraction',
-                                        'tbg_degree', 'posture_reference', 'name']),
-                       yaml_values, max_size=4))
-def test_bad_parameter_files_raise_value_error_only(tmp_path_factory, controller, gains):
-    """Whatever the YAML holds, load_settings returns valid Settings or raises ValueError
-    (which `ptc controller` turns into 'refusing to start', exit 2)."""
+CONTROLLER_KEYS = ['controller', 'gains', 't_s', 'model_scale', 'topics', 'joint_names',
+                   'actuator_names', 'k1']
+GAIN_KEYS = ['k_fr', 'k1', 'k2', 'kp_limit', 'buffer_fraction', 'tbg_degree',
+             'posture_reference', 'name']
+
+
+def load_fuzzed(tmp_path_factory, controller, gains):
     d = tmp_path_factory.mktemp('params')
     base = yaml.safe_load(open(params.paths.config_path('controller.yaml')))
     g = d / 'gains_fuzz.yaml'
     g.write_text(yaml.safe_dump(gains))
     data = {**base, 'gains': str(g), **controller}
     (d / 'controller.yaml').write_text(yaml.safe_dump(data))
+    return node_settings.load_settings(params_file=d / 'controller.yaml')
+
+
+def check_settings(s):
+    assert s.gains.t_s > 0 and s.model_scale > 0
+    for k in s.gains.k1 + s.gains.k2 + s.gains.k_fr:
+        assert math.isfinite(k) and k >= 0
+    assert s.joint_names == JOINT_NAMES and s.controller in ('stc', 'pd')
+
+
+@settings(max_examples=200, **SETTINGS)
+@given(st.dictionaries(st.sampled_from(CONTROLLER_KEYS), yaml_values, max_size=4),
+       st.dictionaries(st.sampled_from(GAIN_KEYS), yaml_values, max_size=4))
+def test_bad_parameter_files_raise_value_error_only(tmp_path_factory, controller, gains):
+    """Whatever the YAML holds, load_settings returns valid Settings or raises ValueError
+    (which `ptc controller` turns into 'refusing to start', exit 2) whose text names one of
+    the keys that were changed (or the gain file, when its content is not a mapping)."""
     try:
-        s = node_settings.load_settings(params_file=d / 'controller.yaml')
+        s = load_fuzzed(tmp_path_factory, controller, gains)
     except ValueError as exc:
-        assert str(exc)
+        text = str(exc)
+        assert any(k in text for k in list(controller) + list(gains)) or 'gains_fuzz' in text, (
+            controller, gains, text)
         return
-    assert s.gains.t_s > 0 and all(k >= 0 for k in s.gains.k1 + s.gains.k2 + s.gains.k_fr)
-    assert s.joint_names == JOINT_NAMES and s.model_scale > 0
+    check_settings(s)
+
+
+positive = st.floats(1e-3, 1e3)
+
+
+@settings(max_examples=40, **SETTINGS)
+@given(st.fixed_dictionaries({}, optional={'controller': st.sampled_from(['stc', 'pd']),
+                                           't_s': st.floats(0.1, 60.0),
+                                           'model_scale': st.floats(0.05, 5.0)}),
+       st.fixed_dictionaries({}, optional={
+           'k_fr': positive, 'k2': positive, 'kp_limit': positive,
+           'k1': st.one_of(positive, st.lists(positive, min_size=6, max_size=6)),
+           'tbg_degree': st.sampled_from([5, 7, 15]), 'buffer_fraction': st.floats(0.01, 0.49)}))
+def test_valid_parameter_files_are_accepted_as_written(tmp_path_factory, controller, gains):
+    """The accepted side: any valid combination loads, and the values are the file's."""
+    s = load_fuzzed(tmp_path_factory, controller, gains)
+    check_settings(s)
+    assert s.controller == controller.get('controller', 'stc')
+    assert s.model_scale == controller.get('model_scale', 1.0)
+    assert s.gains.t_s == controller.get('t_s', 4.0)
+    k1 = gains.get('k1', 8.0)
+    assert s.gains.k1 == (tuple(k1) if isinstance(k1, list) else (k1,) * 6)
+    assert s.gains.k2 == (gains.get('k2', 6.0),) * 6
+    assert s.gains.k_fr == (gains.get('k_fr', 30.0),) * 6
+    for key in ('kp_limit', 'tbg_degree', 'buffer_fraction'):
+        if key in gains:
+            assert getattr(s.gains, key) == gains[key], key

@@ -11,9 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped
-from rclpy.serialization import deserialize_message, serialize_message
-from rosgraph_msgs.msg import Clock
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -26,11 +24,14 @@ from ptc_controller.node import settings as node_settings
 from ptc_controller.core.controller import MAX_GOAL_DISTANCE, PredefinedTimeController
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import JOINT_NAMES, PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
-from ptc_msgs_py.conversions import command_from_msg, fill_pose, named_vector, sec_to_stamp
+from ptc_msgs_py import rosnode
+from ptc_msgs_py.conversions import command_from_msg, named_vector
 from ptc_msgs_py.fastpath import MESSAGE_PATHS
 from ptc_sim import node as sim_node
 from ptc_sim.brake import HoldingBrake
 from ptc_sim.world import PaperDisturbance, World
+from support import (FakeClock, FakeLogger, FakeNode, arm_margins, clock, goal_msg,
+                     gravity_command, joint_state)
 
 LIMIT = TORQUE_LIMIT_NM       # N m, actuator limit of the sim (default) and the paper
 CEILING = REJECT_FACTOR * LIMIT   # beyond this the sim rejects a command: never published
@@ -43,72 +44,6 @@ def messages(request):
     return request.param
 
 
-# ------------------------------------------------------------------ a ROS node without ROS
-class FakeLogger:
-    def __init__(self):
-        self.lines = []
-
-    def warning(self, text):
-        self.lines.append(('warning', str(text)))
-
-    def info(self, text):
-        self.lines.append(('info', str(text)))
-
-    warn = warning
-    error = warning
-    debug = info
-
-    def count(self, words, level='warning'):
-        return sum(1 for lv, text in self.lines if lv == level and words in text)
-
-    def text(self):
-        return '\n'.join(t for _, t in self.lines)
-
-
-class FakePublisher:
-    """Records every message as an rclpy message (CDR payloads deserialized, reused message
-    objects copied) in ``msgs``, and commands / poses as arrays in ``data``."""
-
-    def __init__(self, topic, cls):
-        self.topic, self.cls, self.count, self.data, self.msgs = topic, cls, 0, [], []
-
-    def publish(self, msg):
-        self.count += 1
-        raw = msg if isinstance(msg, bytes) else serialize_message(msg)
-        msg = deserialize_message(raw, self.cls)
-        self.msgs.append(msg)
-        if isinstance(msg, Float64MultiArray):
-            self.data.append(np.array(msg.data, dtype=float))
-        elif isinstance(msg, PoseStamped):
-            p, o = msg.pose.position, msg.pose.orientation
-            self.data.append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
-
-    def get_subscription_count(self):
-        return 1
-
-
-class FakeNode:
-    """Just what ControllerNode and SimNode use of an rclpy node."""
-
-    def __init__(self):
-        self.logger = FakeLogger()
-        self.pubs, self.subs, self.raw = {}, {}, {}
-
-    def create_publisher(self, cls, topic, qos):
-        self.pubs[topic] = FakePublisher(topic, cls)
-        return self.pubs[topic]
-
-    def create_subscription(self, cls, topic, callback, qos, raw=False):
-        self.subs[topic], self.raw[topic] = callback, raw
-
-    def deliver(self, topic, msg):
-        """What rclpy hands the subscription: the CDR bytes if it is raw, else the message."""
-        self.subs[topic](serialize_message(msg) if self.raw[topic] else msg)
-
-    def get_logger(self):
-        return self.logger
-
-
 def make_controller_node(gains='paper', model_scale=1.0, kind='stc', messages='cdr'):
     settings = node_settings.load_settings(controller=kind, gains=gains, model_scale=model_scale)
     controller = PredefinedTimeController(RobotModel(inertia_scale=model_scale),
@@ -117,39 +52,48 @@ def make_controller_node(gains='paper', model_scale=1.0, kind='stc', messages='c
     return ctl_node.ControllerNode(fake, controller, settings, fast_io=messages), fake
 
 
+def one_line_per_kind(node):
+    """Stretch the node's log throttle period to a day: then "logged once per kind" is a
+    condition, not a count that depends on how long the loop took in wall time (2 s).
+    (Throttle logs a kind's first line at any period; its timing is test_throttle_...)"""
+    node.log.period = 86400.0
+    return node
+
+
 def on_state(ctl, msg):
     """Hand ``msg`` to the node's /joint_states subscription as rclpy would."""
     ctl.node.deliver('/joint_states', msg)
-
-
-def joint_state(t, q, qd=None, names=JOINT_NAMES):
-    return named_vector(JointState(), t, names=names, position=q,
-                        velocity=np.zeros(len(q)) if qd is None else qd,
-                        effort=np.zeros(len(q)))
-
-
-def clock(t):
-    msg = Clock()
-    sec_to_stamp(t, msg.clock)
-    return msg
-
-
-def goal_msg(p, q=(0.7071, 0.0, 0.7071, 0.0), frame='world'):
-    return fill_pose(PoseStamped(), 0.0, p, q, frame=frame)
 
 
 def commands(fake):
     return fake.pubs['/effort_controller/commands'].data
 
 
-def arm_margins(q):
-    m = RobotModel()
-    return np.minimum(q[..., 3:] - m.lower[3:], m.upper[3:] - q[..., 3:])
-
-
 # ------------------------------------------------------------------ controller: state input
+def test_throttle_one_line_per_kind_per_period(monkeypatch):
+    """The throttle itself, on a hand-driven clock: one line per kind per period, kinds
+    independent, the next line as soon as the period has passed."""
+    wall = FakeClock()
+    monkeypatch.setattr(rosnode, 'time', wall)
+    log = FakeLogger()
+    throttle = rosnode.Throttle(log)
+    assert throttle.period == rosnode.LOG_THROTTLE == 2.0
+    for _ in range(5):
+        throttle.warn('a', 'kind a')
+        throttle.warn('b', 'kind b')
+    assert log.count('kind a') == 1 and log.count('kind b') == 1
+    wall.now += 1.999
+    throttle.warn('a', 'kind a')
+    assert log.count('kind a') == 1
+    wall.now += 0.001
+    throttle.warn('a', 'kind a')
+    throttle.warn('a', 'kind a')
+    assert log.count('kind a') == 2 and log.count('kind b') == 1
+
+
 def test_state_rejections_publish_nothing_and_log_once_per_kind(messages):
     ctl, fake = make_controller_node(messages=messages)
+    one_line_per_kind(ctl)
     q0 = cases.start(1)[0]
     on_state(ctl, joint_state(1.0, q0))
     assert len(commands(fake)) == 1
@@ -397,13 +341,9 @@ def make_sim(*argv, messages='rclpy'):
     return sim_node.SimNode(fake, world, config, fast_io=messages), world, fake
 
 
-def gravity_command(q):
-    from ptc_controller.core import actuation
-    return actuation.actuators_from_generalized(float(q[2]), RobotModel().gravity(q))
-
-
 def test_sim_rejects_whole_insane_commands_and_clamps_the_rest():
     sim, world, fake = make_sim()
+    one_line_per_kind(sim)
     try:
         good = gravity_command(world.state()[0])
         sim.on_command(Float64MultiArray(data=list(good)))
