@@ -1,5 +1,4 @@
 """ptc_controller.core.model against PyBullet on the INSTALLED URDF, plus the URDF's structure."""
-import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -204,16 +203,21 @@ def test_jdot_qd_is_classical_acceleration(model, states):
         np.testing.assert_allclose(model.compute(q, qd).Jdot_qd[:3], acc, atol=1e-5)
 
 
-def test_compute_is_fast(model, states):
-    q, qd = states[0]
-    for _ in range(200):
-        model.compute(q, qd)
-    n = 3000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        model.compute(q, qd)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 150e-6, f'{per_call * 1e6:.1f} us'  # target ~<40 us; slack for CI
+def test_compute_reuses_no_stale_state(model, states):
+    """The fast path keeps buffers between calls: computing another state in between must not
+    change what the same state gives (bit for bit). Its speed is measured by `ptc bench perf`
+    (the controller step's 'model' part), not here."""
+    (q1, qd1), (q2, qd2) = states[0], states[1]
+
+    def snapshot(t):
+        return [np.array(getattr(t, f), copy=True) for f in
+                ('A', 'b', 'ee_position', 'ee_rotation', 'J', 'Jdot_qd')]
+    first = snapshot(model.compute(q1, qd1))
+    other = snapshot(model.compute(q2, qd2))
+    again = snapshot(model.compute(q1, qd1))
+    for a, b, c in zip(first, again, other):
+        np.testing.assert_array_equal(a, b)
+        assert not np.array_equal(a, c)
 
 
 # ------------------------------------------------------------------ inertia scaling

@@ -1,5 +1,4 @@
 """ptc_sim.world.World: PyBullet physics against Pinocchio, actuation, brake, disturbance."""
-import time
 
 import numpy as np
 import pytest
@@ -284,19 +283,21 @@ def test_model_wrappers_agree(world, model):
     np.testing.assert_allclose(r, rm, atol=1e-6)
 
 
-def test_step_is_fast():
+def test_long_run_of_steps_stays_consistent():
+    """2000 steps under a small command and the paper's disturbance: sim time advances by
+    exactly dt per step, the state stays finite and moves (the command acts). Its speed is
+    measured by `ptc bench perf` (sim_step: command + step + publish per tick), not here."""
     w = World(disturbance=PaperDisturbance())
     try:
         w.reset(Q0)
         w.command_actuators(np.full(9, 0.1))
-        for _ in range(100):
-            w.step()
+        q0 = w.state()[0].copy()
         n = 2000
-        t0 = time.perf_counter()
-        for _ in range(n):
+        for k in range(n):
             w.step()
-            w.state()
-        per_step = (time.perf_counter() - t0) / n
-        assert per_step < 300e-6, f'{per_step * 1e6:.0f} us per step'  # target ~<100 us
+            q, qd = w.state()
+            assert np.isfinite(q).all() and np.isfinite(qd).all()
+        assert w.time == pytest.approx(n * w.dt, abs=1e-9)
+        assert np.abs(q - q0).max() > 1e-3
     finally:
         w.close()

@@ -1,6 +1,5 @@
 """ptc_msgs_py.markers: URDF visuals placed by given poses, goal and trail markers."""
 import math
-import time
 
 import numpy as np
 import pytest
@@ -184,10 +183,15 @@ def test_real_urdf_with_sim_poses():
                                               m.pose.position.z))
         assert abs(np.linalg.norm(quat_of(m)) - 1) < 1e-9
     z = [m.pose.position.z for m in robot]
+    xs = [m.pose.position.x for m in robot]
     assert min(z) > -0.2 and max(z) < 1.5            # a robot standing on the floor
-    # cheap: the 3-D view is published at 20-30 Hz
-    t0 = time.perf_counter()
-    for i in range(50):
-        rm.robot(poses, t=0.04 * i)
-    per_call = (time.perf_counter() - t0) / 50
-    assert per_call < 0.01, f'{per_call * 1e3:.2f} ms per MarkerArray'
+    # cheap by construction (the docstring's mechanism; its cost is not a test's business):
+    # every call returns the same MarkerArray with the same robot Marker objects, only the
+    # poses and stamps rewritten
+    first = [id(m) for m in robot]
+    moved = {name: (p + np.array([1.0, 0.0, 0.0]), r) for name, (p, r) in poses.items()}
+    again = rm.robot(moved, t=0.04)
+    again_robot = [m for m in again.markers if m.ns == 'robot']
+    assert again is arr and [id(m) for m in again_robot] == first
+    assert [m.pose.position.x for m in again_robot] == pytest.approx([x + 1.0 for x in xs])
+    assert {(m.header.stamp.sec, m.header.stamp.nanosec) for m in again_robot} == {(0, 40_000_000)}
