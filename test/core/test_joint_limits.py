@@ -53,13 +53,42 @@ def test_activation_profile_and_sign(model):
     assert lim.target[j] == pytest.approx(-50.0 * 0.6 * beta - 40.0 * 1.0)
 
 
-def test_eq29_as_printed_would_push_into_the_limit():
-    """e = q~ - q, J = +1, u = -k_p e - k_d qd  =>  qdd = k_p (q - q~) - k_d qd."""
-    q_tilde, q, qd, kp, kd = 2.4, 2.5, 0.0, 50.0, 40.0   # inside the upper buffer
-    qdd_printed = -kp * (q_tilde - q) - kd * qd
-    assert qdd_printed > 0.0                              # towards the upper limit: wrong
-    qdd_used = -kp * (q - q_tilde) - kd * qd
-    assert qdd_used < 0.0
+@pytest.mark.parametrize('j,side', [(1, 'upper'), (3, 'lower')])
+def test_eq29_sign_fix_keeps_a_joint_out_of_its_limit(model, j, side):
+    """The coded law against eq. 29 as printed, each driving a lone joint (qdd = the row's
+    target, 2 ms steps) that enters its buffer at 1.5 rad/s towards the hard limit.
+    Printed: e = q~ - q, J = +1, u = -k_p e - k_d qd  =>  qdd = k_p (q - q~) - k_d qd (pushes
+    into the limit: crosses it); coded: qdd = -k_p (q - q~) - k_d qd (stops in the buffer)."""
+    lim = limits_for(model)
+    lo, hi = model.lower[3 + j], model.upper[3 + j]
+    edge = lim.q_hi[j] if side == 'upper' else lim.q_lo[j]
+    toward = 1.0 if side == 'upper' else -1.0
+    dt = 0.002
+
+    def margins(law):
+        q = 0.5 * (model.lower + model.upper)
+        qd = np.zeros(8)
+        q[3 + j], qd[3 + j] = edge, 1.5 * toward
+        out = []
+        for _ in range(1500):
+            lim.update(q, qd)
+            if law == 'coded':
+                qdd = lim.target[j]
+            else:   # the printed law on the same activation
+                qdd = lim.activation[j] * (lim.kp * (q[3 + j] - edge) - lim.kd * qd[3 + j])
+            qd[3 + j] += dt * qdd
+            q[3 + j] += dt * qd[3 + j]
+            out.append(min(q[3 + j] - lo, hi - q[3 + j]))
+        return np.array(out), lim.activation[j]
+
+    coded, act = margins('coded')
+    printed, _ = margins('printed')
+    print(f'arm_joint_{j + 1} {side}: closest approach coded {coded.min():.4f} rad, '
+          f'printed {printed.min():.4f} rad')
+    assert coded.min() > 0.0                       # never reaches the hard limit
+    assert coded[-1] > 0.9 * lim.beta[j]           # ... and is pushed back to the buffer edge
+    assert act < 0.01
+    assert printed.min() < 0.0                     # the printed sign crosses it
 
 
 def simulate(model, ctl, q, qd, seconds, dt=0.002):

@@ -58,11 +58,22 @@ def test_theorem1_predefined_time_under_disturbance(t_i):
 
 
 def test_without_integrator_disturbance_is_not_rejected():
-    """Control: with k1 = k2 = 0 the same plant keeps an error (the STC term matters)."""
+    """Control: with k1 = k2 = 0 eq. 6 is u = ff - k_fr eps2, so s' = rho exactly: the
+    surface integrates the disturbance, s(t) = 2 (1 - cos t), and the error follows
+    eps1 = (s - eps2) / k_fr with eps2 -> rho / k_fr. The residual is that prediction (not
+    just "some error"): the STC terms are what rejects rho."""
+    k_fr = 30.0
     e1i = np.array([1.0])
-    times, hist = run(e1i, np.array([0.0]), 0.0, k1=0.0, k2=0.0)
+    times, hist = run(e1i, np.array([0.0]), 0.0, k_fr=k_fr, k1=0.0, k2=0.0)
     k_f = int(round(T_S / DT))
-    assert np.abs(hist[k_f:]).max() > 1e-3
+    t = times[k_f:]
+    predicted = (2.0 * (1.0 - np.cos(t)) - 2.0 * np.sin(t) / k_fr) / k_fr
+    residual = hist[k_f:, 0]
+    print(f'k1 = k2 = 0: max |e1| after t_f {np.abs(residual).max():.4f}, prediction '
+          f'{np.abs(predicted).max():.4f}, largest mismatch '
+          f'{np.abs(residual - predicted).max():.1e}')
+    assert np.abs(residual).max() > 1e-2
+    np.testing.assert_allclose(residual, predicted, atol=0.02 * np.abs(predicted).max())
 
 
 def test_reset_and_per_coordinate_gains():

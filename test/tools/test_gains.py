@@ -133,11 +133,18 @@ def test_psi_is_gain_independent_and_b_is_identified():
     assert np.all(p_high['b_fit_r2'] > 0.9)
 
 
-def test_derive_from_run_is_self_consistent():
+@pytest.fixture(scope='module')
+def fresh_case3():
+    """The fixed point derived afresh, in-process, from case 3 (as `ptc gains --from-run 3`
+    and bench_paper's gains_check do): ~5 closed loops of 6 s, a few seconds."""
+    return G.derive_from_run(3, load_gains('paper'), margin=1.1, progress=lambda *a: None)
+
+
+def test_derive_from_run_is_self_consistent(fresh_case3):
     """The fixed point on the paper's case 3: the final gains satisfy (C) with the margin for
     the bounds measured in the run made with those same gains."""
     base = load_gains('paper')
-    res = G.derive_from_run(3, base, margin=1.1, progress=lambda *a: None)
+    res = fresh_case3
     assert res['covered'] and res['b_min'] == pytest.approx(0.8)
     final = res['history'][-1]
     assert np.all(G.satisfies(res['k1'], res['k2'], final['M_measured'], final['L_measured'],
@@ -177,3 +184,41 @@ def test_committed_derived_set_covers_its_measured_bounds():
     assert G.satisfies(k1, k2, np.array(check['M_measured']), np.array(check['L_measured']),
                        t_s=gs.gains.t_s, b_min=d['b_min'], margin=d['margin']).all()
     assert d['git_revision']
+
+
+# Tolerances of the committed set against a fresh derivation. k1 = max(1.5 sqrt(M) / b_min, 8)
+# is 8 except for qy, where it moves with sqrt(M): 1e-4. k2 follows M itself, and the
+# bounds measured since the set was derived (git ae45cd5) have moved with the controller's
+# arithmetic (the performance work changed torques by ~1e-5 N m, README): measured at HEAD
+# the fresh k2 differ by 1.5 % (x) and 0.9 % (qx), the others < 1e-4. 2 % holds that and
+# still catches a change of the margin (k2 is proportional to it: 1.1 -> 1.05 is -4.5 %).
+K1_RTOL, K2_RTOL = 1e-4, 0.02
+
+
+def test_committed_derived_set_is_reproduced_by_a_fresh_derivation(fresh_case3):
+    committed = load_gain_set('derived')
+    k1, k2 = np.array(committed.gains.k1), np.array(committed.gains.k2)
+    assert fresh_case3['covered']
+    rel1 = np.abs(fresh_case3['k1'] - k1) / k1
+    rel2 = np.abs(fresh_case3['k2'] - k2) / k2
+    print(f'fresh vs committed: k1 rel. diff {rel1.max():.1e}, k2 rel. diff {rel2.round(4)}')
+    np.testing.assert_allclose(fresh_case3['k1'], k1, rtol=K1_RTOL)
+    np.testing.assert_allclose(fresh_case3['k2'], k2, rtol=K2_RTOL)
+    d = committed.derivation
+    assert d['margin'] == 1.1 and d['b_min'] == pytest.approx(0.8)
+
+
+def test_committed_derived_set_covers_the_bounds_of_a_fresh_run():
+    """README: the gains cover the bounds measured with them, margin 1.1; measured again now,
+    in a fresh case-3 run with the committed set (not the numbers stored in the file)."""
+    gs = load_gain_set('derived')
+    g = gs.gains
+    run = G.closed_loop(3, g, model_scale=0.8, disturbance=True)
+    m = G.measure_run(run, g, gs.derivation['b_min'])
+    achieved = G.achieved_margin(np.array(g.k1), np.array(g.k2), m['M'], m['L'], g.t_s,
+                                 gs.derivation['b_min'])
+    e_p, e_q = G.errors_at(run, g.t_s)[:2]
+    print(f'committed set in a fresh run: achieved margins {np.round(achieved, 4)}, '
+          f'|e_p(t_f)| {e_p:.1e} m, |e_Q(t_f)| {e_q:.1e}')
+    assert np.all(achieved >= 1.1 - 1e-3)
+    assert e_p < 1e-3 and e_q < 1e-3
