@@ -97,11 +97,24 @@ def synthetic_recording(path, rate=200.0, duration=8.0, **meta):
 
 
 def assert_png(path):
+    """A PNG that decodes, of a figure's size, with ink on it: more than 2 % of the pixels
+    differ from the white background (an empty canvas with axes only has ~1 %)."""
+    from matplotlib import image
     data = Path(path).read_bytes()
     assert data[:8] == b'\x89PNG\r\n\x1a\n', path
     width, height = struct.unpack('>II', data[16:24])
     assert width > 600 and height > 400, (path, width, height)
-    assert len(data) > 20_000, path   # a drawn figure, not an empty canvas
+    pixels = image.imread(path)[..., :3]
+    assert pixels.shape[:2] == (height, width)
+    ink = (pixels < 0.95).any(axis=-1).mean()
+    return ink
+
+
+def has_color(path, rgb, tol=0.04, min_pixels=50):
+    """At least ``min_pixels`` pixels of colour ``rgb`` (0-255) in the PNG."""
+    from matplotlib import image
+    pixels = image.imread(path)[..., :3]
+    return int((np.abs(pixels - np.array(rgb) / 255.0).max(axis=-1) < tol).sum()) >= min_pixels
 
 
 @pytest.fixture(scope='module')
@@ -109,12 +122,77 @@ def recording(tmp_path_factory):
     return synthetic_recording(tmp_path_factory.mktemp('rec') / 'run.mcap')
 
 
-def test_write_figures(recording, tmp_path):
+@pytest.fixture
+def drawn(monkeypatch):
+    """The matplotlib Figure of every PNG written, by file name (captured at figures._save)."""
+    figs = {}
+    save = figures._save
+
+    def capture(fig, out_dir, name):
+        figs[name] = fig
+        return save(fig, out_dir, name)
+    monkeypatch.setattr(figures, '_save', capture)
+    return figs
+
+
+def marks_of(ax):
+    """x positions of the vertical t_i (dotted) and t_f (dash-dotted) marks."""
+    out = {}
+    for line in ax.get_lines():
+        x = np.asarray(line.get_xdata(), float)
+        if x.size == 2 and x[0] == x[1] and line.get_linestyle() in (':', '-.'):
+            out[line.get_linestyle()] = float(x[0])
+    return out
+
+
+def curves(ax):
+    """The data lines of an axes (not the marks, not the horizontal reference lines)."""
+    out = []
+    for line in ax.get_lines():
+        x = np.asarray(line.get_xdata(), float)
+        if x.size > 2:
+            out.append(line)
+    return out
+
+
+def test_write_figures(recording, tmp_path, drawn):
     written = figures.write_figures(recording, tmp_path / 'figs')
-    assert [p.name for p in written] == list(figures.FIGURES)
+    assert [p.name for p in written] == list(figures.FIGURES) == list(drawn)
     for p in written:
         assert p.parent == tmp_path / 'figs'
-        assert_png(p)
+        assert assert_png(p) > 0.02, p.name
+    # every panel of every figure: t_i at 0 and t_f at t_s (relative time), and curves
+    for name, fig in drawn.items():
+        for ax in fig.axes:
+            if not ax.get_lines():
+                continue                          # (legend-only axes)
+            assert marks_of(ax) == {':': 0.0, '-.': pytest.approx(T_S)}, (name, ax.get_title())
+            assert curves(ax), (name, ax.get_title())
+    # Fig. 2: the recorded errors, in relative time, from e(t_i) = E0 to ~0 after t_f;
+    # the TBG reference dashed; the norms panel reports the maximum after t_f
+    pos, ori, norms = drawn['fig2_task_errors.png'].axes[:3]
+    e_x = curves(pos)[0]
+    t, y = np.asarray(e_x.get_xdata()), np.asarray(e_x.get_ydata())
+    assert e_x.get_label() == '$e_{x}$'
+    assert t[0] == pytest.approx(-T_I) and t[-1] == pytest.approx(8.0 - T_I)
+    assert y[np.argmin(np.abs(t))] == pytest.approx(E0[0] + 2e-3 * math.sin(3 * T_I), abs=1e-12)
+    assert np.abs(y[t >= T_S]).max() < 1e-5 and y.max() == pytest.approx(E0[0], abs=3e-3)
+    assert [c.get_linestyle() for c in curves(pos)] == ['-'] * 3 + ['--'] * 3
+    assert len(curves(ori)) == 6
+    assert 'after $t_f$: max $|e_p|$' in norms.get_title(loc='left')
+    # Fig. 5: 9 actuator panels, the commanded curve is the recorded torque
+    torques = drawn['fig5_torques.png'].axes[:9]
+    assert [ax.get_title(loc='left').split()[0] for ax in torques] == list(figures.ACTUATORS)
+    arm2 = curves(torques[5])[0]
+    np.testing.assert_allclose(np.asarray(arm2.get_ydata())[:3],
+                               [9.0 * math.cos(k / 200.0) for k in range(3)], rtol=1e-12)
+    # Fig. 6: arm_joint_2 rises into its upper buffer and its activation is drawn
+    limits = drawn['fig6_joint_limits.png'].axes
+    j2 = np.asarray(curves(limits[1])[0].get_ydata())
+    assert j2[0] == pytest.approx(1.0) and j2.max() == pytest.approx(2.6, abs=1e-6)
+    assert [c.get_label() for c in curves(limits[5])] == ['j2 upper']
+    # the pixels: Fig. 2's tab:blue e_x curve is on the image
+    assert has_color(written[0], (31, 119, 180))
 
 
 def test_run_time_base(recording):
@@ -127,7 +205,7 @@ def test_run_time_base(recording):
     assert run.title('X').startswith('X - case 3, stc, gains derived')
 
 
-def test_missing_topics_still_five_pngs(tmp_path):
+def test_missing_topics_still_five_pngs(tmp_path, drawn):
     from sensor_msgs.msg import JointState
     path = tmp_path / 'sparse.mcap'
     with BagWriter(path) as w:   # only joint states, no goal, no diagnostics
@@ -135,7 +213,20 @@ def test_missing_topics_still_five_pngs(tmp_path):
             w.write_message('/joint_states', _vector(JointState, 0.01 * k, JOINTS, [0.0] * 8),
                             k * 10_000_000)
     written = figures.write_figures(path, tmp_path)
-    assert len(written) == 5 and all(p.stat().st_size > 10_000 for p in written)
+    assert len(written) == 5 and all(assert_png(p) > 0.01 for p in written)
+    # each missing series says so on its panel; no t_f mark without a window
+    texts = {name: [t.get_text() for ax in fig.axes for t in ax.texts]
+             for name, fig in drawn.items()}
+    assert texts['fig2_task_errors.png'].count('no task error in this recording') == 3
+    assert texts['fig3_task_inputs.png'].count('no task input in this recording') == 2
+    assert texts['fig4_sliding_surfaces.png'].count('no sliding surface in this recording') == 2
+    assert texts['fig5_torques.png'].count('no torque in this recording') == 9
+    assert texts['fig6_joint_limits.png'] == ['no joint-limit activation in this recording']
+    for fig in drawn.values():
+        assert all('-.' not in marks_of(ax) for ax in fig.axes)
+    # ... and the joint states that are there are drawn (Fig. 6: five flat lines at 0)
+    arm = [curves(ax) for ax in drawn['fig6_joint_limits.png'].axes[:5]]
+    assert all(len(c) == 1 and not np.asarray(c[0].get_ydata()).any() for c in arm)
 
 
 def test_truncated_recording_plots(recording, tmp_path):
