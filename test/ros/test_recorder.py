@@ -335,10 +335,20 @@ def test_record_500hz_all_topics(tmp_path, recorder_children):
     assert meta['case'] == '3' and meta['controller'] == 'stc' and 'git_revision' in meta
 
 
-def test_sigkill_keeps_flushed_chunks(tmp_path, probe, recorder_children):
+FLUSH_S = 0.25        # --flush-interval of the SIGKILL test [wall s]
+DELIVERY_S = 0.05     # allowance for a message still in DDS / the recorder's queue at the kill
+
+
+def test_sigkill_loses_at_most_the_last_flush_interval(tmp_path, probe, recorder_children):
+    """README / recorder.py: a SIGKILL loses at most the last flush interval. Messages at
+    500 Hz; SIGKILL mid-run: everything the file had before stays, and every message
+    published more than one flush interval (+ the writer's poll + a delivery allowance)
+    before the kill is recovered: the loss is bounded by the messages of one flush interval
+    at the measured rate, not by a fixed count."""
+    from ptc_msgs_py.recorder import WRITER_POLL
     out = tmp_path / 'killed.mcap'
     rec = start_recorder(tmp_path, out, '--topics', '/joint_states', '/clock',
-                         '--flush-interval', '0.25')
+                         '--flush-interval', str(FLUSH_S))
     recorder_children.append(rec)
     pub_js, pub_clock = probe.publisher(topics.JOINT_STATES), probe.publisher(topics.CLOCK)
     wait_recorder_ready([pub_js, pub_clock], rec)
@@ -347,34 +357,47 @@ def test_sigkill_keeps_flushed_chunks(tmp_path, probe, recorder_children):
         pub_clock.publish(clock(i))
         pub_js.publish(joint_state(i))
     warm_up(out, rec, publish_set, ['/joint_states', '/clock'])
-    first = 600
-    start = time.perf_counter()
-    for i in range(first):
-        pub_clock.publish(clock(i))
-        pub_js.publish(joint_state(i))
-        pace(start, i + 1)
+
     def indices():
         got = counted(bag.recover(out, '/joint_states').get('/joint_states', []))
         return [int(m.position[0]) for _, _, m in got]
-    # the first batch is on disk (up to its end; a DDS loss under load is tolerated here)
-    rosutil.wait_for(lambda: (indices() or [-1])[-1] >= first - 5, 20,
+    first = 600
+    start = time.perf_counter()
+    for i in range(first):
+        publish_set(i)
+        pace(start, i + 1)
+    # the first batch reaches the file within a few flush intervals
+    rosutil.wait_for(lambda: (indices() or [-1])[-1] >= first - 1, 20,
                      'the first messages flushed', interval=0.1, alive=(rec,))
     flushed = indices()
+    assert flushed == list(range(first))                     # nothing dropped at 500 Hz
+    published_at = {}
     start = time.perf_counter()
-    for i in range(first, first + 300):
-        pub_clock.publish(clock(i))
-        pub_js.publish(joint_state(i))
-        if i == first + 150:
+    kill = first + 250                            # 0.5 s (two flush intervals) into the batch
+    for i in range(first, first + 350):
+        publish_set(i)
+        published_at[i] = time.perf_counter()
+        if i == kill:
             os.kill(rec.pid, signal.SIGKILL)      # mid-run, by its pid
+            killed_at = time.perf_counter()
         pace(start, i - first + 1)
     rec.proc.wait(10)
     assert rec.proc.returncode == -signal.SIGKILL
     assert not bag.has_summary(out)
     recovered = indices()
-    assert len(flushed) >= first - 50                       # (sanity: DDS delivered the batch)
     assert recovered[:len(flushed)] == flushed               # everything flushed survives
-    assert recovered == sorted(recovered) and recovered[-1] <= first + 150
+    assert recovered == sorted(recovered) and recovered[-1] <= kill
     assert bag.read_metadata(out)['ptc']['case'] == '3'
+    # the bound: one flush interval (+ poll + delivery) of messages before the kill
+    rate = (kill - first) / (published_at[kill] - published_at[first])
+    window = FLUSH_S + WRITER_POLL + DELIVERY_S
+    due = [i for i, t in published_at.items() if t < killed_at - window]
+    lost = kill - recovered[-1]
+    print(f'SIGKILL at {rate:.0f} Hz: lost the last {lost} messages '
+          f'({lost / rate * 1e3:.0f} ms; bound {window * 1e3:.0f} ms = '
+          f'{rate * window:.0f} messages); first batch: {len(flushed)} of {first} on disk')
+    assert due and recovered[-1] >= max(due), (lost, rate)
+    assert set(range(recovered[0], recovered[-1] + 1)) <= set(recovered)   # no gaps either
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
