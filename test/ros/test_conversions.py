@@ -10,8 +10,7 @@ from std_msgs.msg import Float64MultiArray
 from ptc_msgs_py.conversions import (JointStateReader, command_from_msg, fill_pose,
                                      goal_from_msg, named_vector, sec_to_stamp, stamp_to_sec)
 
-JOINTS = ('base_x', 'base_y', 'base_yaw', 'arm_joint_1', 'arm_joint_2', 'arm_joint_3',
-          'arm_joint_4', 'arm_joint_5')
+from support import JOINT_NAMES as JOINTS
 
 
 def state(names=JOINTS, position=None, velocity=None, t=1.25):
@@ -41,6 +40,11 @@ def test_reader_reorders_and_keeps_extra_names():
     (lambda m: m.position.__setitem__(4, math.nan), 'non-finite'),
     (lambda m: m.velocity.__setitem__(0, math.inf), 'non-finite'),
     (lambda m: setattr(m, 'name', list(JOINTS[:-1]) + ['base_x']), 'lacks joints'),
+    # every joint there, one twice (a duplicate, not a missing joint)
+    (lambda m: (setattr(m, 'name', list(JOINTS) + ['arm_joint_2']), m.position.append(0.0),
+                m.velocity.append(0.0)), 'duplicate joint names'),
+    (lambda m: (setattr(m, 'name', ['base_x'] + list(JOINTS)), m.position.append(0.0),
+                m.velocity.append(0.0)), 'duplicate joint names'),
 ])
 def test_reader_rejects_bad_states(mutate, words):
     msg = state()

@@ -10,6 +10,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).parents[1]))
 import rosutil  # noqa: E402
+from support import JOINT_NAMES  # noqa: E402
 
 from ptc_msgs_py import bag, definitions, topics  # noqa: E402
 from ptc_msgs_py.bag_writer import BagWriter, header_stamp_ns, qos_profiles_yaml  # noqa: E402
@@ -17,7 +18,7 @@ from ptc_msgs_py.bag_writer import BagWriter, header_stamp_ns, qos_profiles_yaml
 REPO = Path(__file__).resolve().parents[2]
 T0_NS = 1_000_000_000_000          # sim time of the first message: 1000 s (far from wall time)
 DT_NS = 2_000_000                  # 500 Hz
-JOINTS = ['base_x', 'base_y', 'base_yaw'] + [f'arm_joint_{i}' for i in range(1, 6)]
+JOINTS = list(JOINT_NAMES)
 DIAGNOSTICS = [topics.TASK_ERROR, topics.TASK_REFERENCE, topics.SLIDING_SURFACE,
                topics.TASK_INPUT, topics.JOINT_LIMITS, topics.GENERALIZED_TORQUE,
                topics.ACTUATOR_TORQUE, topics.COMPUTE_TIME, topics.WINDOW,

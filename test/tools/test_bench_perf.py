@@ -4,6 +4,7 @@ pairing of a command with the state it answers, and one short real-time run over
 must produce the stats files. No timing assertions: speed is measured by the benchmark, not
 by tests."""
 import json
+import math
 import os
 
 import numpy as np
@@ -11,8 +12,9 @@ import pytest
 
 from ptc_controller.tools import bench_perf as B
 
-NAMES = ['base_x', 'base_y', 'base_yaw', 'arm_joint_1', 'arm_joint_2', 'arm_joint_3',
-         'arm_joint_4', 'arm_joint_5']
+from support import FakeNode, JOINT_NAMES
+
+NAMES = list(JOINT_NAMES)
 
 
 # ---------------------------------------------------------------------- statistics helpers
@@ -189,32 +191,6 @@ def test_parser_falls_back_for_other_layouts():
 
 
 # ---------------------------------------------------------------------- lockstep pairing
-class _Pub:
-    def __init__(self):
-        self.sent = []
-
-    def publish(self, msg):
-        self.sent.append(msg)
-
-
-class _Logger:
-    def info(self, *a):
-        pass
-
-    warning = info
-
-
-class _Node:
-    def create_publisher(self, *a, **k):
-        return _Pub()
-
-    def create_subscription(self, *a, **k):
-        pass
-
-    def get_logger(self):
-        return _Logger()
-
-
 def test_sim_pairs_a_command_with_the_state_it_answers():
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -226,7 +202,7 @@ def test_sim_pairs_a_command_with_the_state_it_answers():
     world = World(torque_limit=args.torque_limit)
     world.reset(cases.start(1)[0])
     try:
-        sim = sim_node.SimNode(_Node(), world, args, fast_io=True)
+        sim = sim_node.SimNode(FakeNode(), world, args, fast_io=True)
 
         def command(stamp_ns=None):
             msg = Float64MultiArray(data=[0.0] * 9)
@@ -272,7 +248,8 @@ def test_short_realtime_run_writes_plausible_stats(tmp_path, monkeypatch):
     assert sim['mode'] == 'realtime' and ctl['ticks'] == len(ctl['stamp_ns'])
     assert res['join'] == 'stamp' and res['states'] > 100
     assert res['exit_codes'] == {'controller': 0, 'sim': 0}
-    assert 0 < res['latency_ms']['p50'] < res['latency_ms']['max'] < 1e4
+    lat = res['latency_ms']
+    assert 0 < lat['p50'] <= lat['p99'] <= lat['max'] and math.isfinite(lat['max'])
     assert 0.0 < res['answered_fraction'] <= 1.0 and res['rate_hz'] > 0
     assert set(res['cpu_percent']) == {'sim', 'controller'}
     assert all(v is not None and v >= 0 for v in res['cpu_percent'].values())

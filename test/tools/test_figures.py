@@ -15,11 +15,13 @@ ensure_ament_prefix()
 from ptc_controller.tools import figures  # noqa: E402
 from ptc_msgs_py import topics as T  # noqa: E402
 from ptc_msgs_py.bag_writer import BagWriter  # noqa: E402
+from support import JOINT_NAMES  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 T_I, T_S = 1.0, 4.0
 E0 = np.array([0.3, -0.2, 0.15, 0.2, -0.1, 0.05])
-JOINTS = ['base_x', 'base_y', 'base_yaw'] + list(figures.ARM)
+JOINTS = list(JOINT_NAMES)
+assert list(figures.ARM) == JOINTS[3:]
 
 
 def smooth(x):
