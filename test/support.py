@@ -143,3 +143,48 @@ class FakeClock:
 
     def monotonic(self):
         return self.now
+
+
+# ---------------------------------------------------------------------- the nodes in-process
+# The real ControllerNode / SimNode on a FakeNode (test_node_input.py, test_robustness.py,
+# test_message_paths.py, test_properties.py).
+def make_controller_node(gains='paper', model_scale=1.0, kind='stc', messages='cdr'):
+    from ptc_controller.core.controller import PredefinedTimeController
+    from ptc_controller.core.model import RobotModel
+    from ptc_controller.node import controller_node as ctl_node
+    from ptc_controller.node import settings as node_settings
+    settings = node_settings.load_settings(controller=kind, gains=gains, model_scale=model_scale)
+    controller = PredefinedTimeController(RobotModel(inertia_scale=model_scale),
+                                          settings.gains, kind=kind)
+    fake = FakeNode()
+    return ctl_node.ControllerNode(fake, controller, settings, fast_io=messages), fake
+
+
+def make_sim(*argv, messages='rclpy'):
+    """A lockstep SimNode (extra ``argv`` for ptc sim) on case 1's start; (sim, world, fake)."""
+    from ptc_controller.core import cases
+    from ptc_sim import node as sim_node
+    from ptc_sim.world import World
+    config = sim_node.parse_args(['--lockstep', *argv])
+    world = World(torque_limit=config.torque_limit)
+    world.reset(cases.start(1)[0])
+    fake = FakeNode()
+    return sim_node.SimNode(fake, world, config, fast_io=messages), world, fake
+
+
+def one_line_per_kind(node):
+    """Stretch the node's log throttle period to a day: then "logged once per kind" is a
+    condition, not a count that depends on how long the loop took in wall time (2 s).
+    (Throttle logs a kind's first line at any period; its timing: test_node_input.py.)"""
+    node.log.period = 86400.0
+    return node
+
+
+def on_state(ctl, msg):
+    """Hand ``msg`` to the node's /joint_states subscription as rclpy would."""
+    ctl.node.deliver('/joint_states', msg)
+
+
+def commands(fake):
+    """The commands a fake node published, as arrays."""
+    return fake.pubs['/effort_controller/commands'].data

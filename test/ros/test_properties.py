@@ -18,7 +18,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from support import joint_state
-from test_robustness import CEILING, LIMIT, make_controller_node, on_state
+from support import make_controller_node, on_state
+from test_robustness import CEILING, LIMIT
 
 from ptc_controller.core import cases
 

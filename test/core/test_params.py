@@ -1,0 +1,59 @@
+"""Parameters: the committed gain sets load, Gains and the controller settings validate each
+field and name the one that is wrong (what `ptc controller` prints before exit 2)."""
+import pytest
+
+from ptc_controller.core import gains as params
+from ptc_controller.core.gains import Gains
+from ptc_controller.node import settings as node_settings
+
+
+def test_gain_sets_load():
+    paper = params.load_gain_set('paper')
+    assert paper.gains.k_fr == (30.0,) * 6 and paper.gains.k1 == (8.0,) * 6
+    assert paper.gains.k2 == (6.0,) * 6 and paper.gains.t_s == 4.0
+    assert 'Section 5' in paper.provenance
+    derived = params.load_gain_set('derived')
+    assert len(derived.gains.k2) == 6 and derived.derivation['margin'] > 1.0
+    s = node_settings.load_settings(gains='paper', controller='pd', model_scale=0.8, t_s=3.0)
+    assert (s.controller, s.model_scale, s.gains.t_s, s.gains_name) == ('pd', 0.8, 3.0, 'paper')
+    assert s.topics == {'joint_states': '/joint_states', 'commands': '/effort_controller/commands',
+                        'goal': '/goal_pose'}
+
+
+@pytest.mark.parametrize('kw,field', [({'k2': -1.0}, 'k2'), ({'t_s': 0.0}, 't_s'),
+                                      ({'t_s': -4.0}, 't_s'), ({'kp_limit': float('nan')},
+                                                               'kp_limit'),
+                                      ({'k1': [1.0, 2.0]}, 'k1'), ({'tbg_degree': 4},
+                                                                   'tbg_degree'),
+                                      ({'buffer_fraction': 0.6}, 'buffer_fraction'),
+                                      ({'posture_reference': 'home'}, 'posture_reference')])
+def test_gains_validation_names_the_field(kw, field):
+    with pytest.raises(ValueError, match=field):
+        Gains(**kw)
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_settings_validation(tmp_path):
+    base = params.paths.config_path('controller.yaml').read_text()
+    bad_joints = base.replace('arm_joint_5]', 'arm_joint_6]', 1)
+    with pytest.raises(ValueError, match='joint_names'):
+        node_settings.load_settings(params_file=write(tmp_path, 'c1.yaml', bad_joints))
+    with pytest.raises(ValueError, match='controller'):
+        node_settings.load_settings(controller='lqr')
+    with pytest.raises(ValueError, match='model_scale'):
+        node_settings.load_settings(model_scale=-0.8)
+    with pytest.raises(ValueError, match='unknown key'):
+        node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + 'gain: 3\n'))
+    g = write(tmp_path, 'gains_x.yaml', 'name: x\nk2: -6\n')
+    with pytest.raises(ValueError, match='k2'):
+        params.load_gains(str(g))
+    g = write(tmp_path, 'gains_y.yaml', 'name: y\nk3: 6\n')
+    with pytest.raises(ValueError, match='unknown key'):
+        params.load_gains(str(g))
+    with pytest.raises(ValueError, match='not found'):
+        params.load_gains('no_such_set')
