@@ -31,17 +31,37 @@ Beyond the paper (each documented where it lives):
   - back-calculation anti-windup of the STC integrator for the part of u_r the hierarchy
     cannot realise (super_twisting.py; the pose task's ``observe``); zero whenever the
     hierarchy realises u_r.
+
+Goal-aware reaches (issue 13; opt-in, ``reach='goal_aware'``; the default ``'paper'`` is the
+pipeline above unchanged). At goal time the caller supplies a goal configuration q*
+(``set_goal(..., goal_configuration=plan)``, plan = core/goal_plan.plan_goal(...), or the
+``plan_goal`` method here; the IK costs tens to hundreds of ms, so it never runs inside
+``step``: the node runs it off the control path, in-process runs call it before the first
+step). Then, from the state captured at t_i:
+  - the lowest level tracks the joint TBG path q* + h1 (q_i - q*) + h2 qd_i for all 8 joints
+    (tasks/joint_path.JointPathPosture);
+  - the pose references are the pose error of that path, e^d = e(q_ref(t)) (the tracking's
+    ``path`` option, tasks/joint_path.JointPathPoseReference; a documented deviation);
+  - the joint-limit rows have integral action (tasks/joint_limits.py, ``mode='pid'``);
+  - the actuator torques are clamped to TORQUE_LIMIT_NM in ``step`` (the plant clamps there
+    anyway; a command beyond 10x is *rejected* by the simulator and a driver, which then keep
+    the previous command, and a near-singular tick then runs away: measured by the prototype,
+    speeds of 1e6 rad/s).
+Without a goal configuration (or with an unreachable plan) a goal-aware controller reaches
+like the paper's (posture 'start' level, Theorem 1 references), with the robust limit rows.
 """
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ptc_controller.core import actuation
-from ptc_controller.core.robot import ARM
+from ptc_controller.core import actuation, goal_plan
+from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix
 from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.joint_limits import JointLimits
+from ptc_controller.core.tasks.joint_path import (JointPathPoseReference, JointPathPosture,
+                                                  JointTBGReference)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import Posture
 from ptc_controller.core.tracking import PredefinedTimeTracking
@@ -53,6 +73,7 @@ from ptc_controller.core.tracking import PredefinedTimeTracking
 # one 4 s window stays within every limit; 100 m does not: arm joints cross their limits).
 MAX_GOAL_DISTANCE = 10.0   # m, horizontal, from the base's current position
 REACH_CHAIN = ('arm_joint_2', 'arm_joint_3', 'arm_joint_4', 'arm_joint_5', 'end_effector')
+REACH_MODES = ('paper', 'goal_aware')
 
 
 @dataclass
@@ -81,34 +102,51 @@ class StepResult:
 
 
 class PredefinedTimeController:
-    """``PredefinedTimeController(model, gains, kind='stc'|'pd', posture=True)``.
+    """``PredefinedTimeController(model, gains, kind='stc'|'pd', posture=True, reach='paper')``.
 
     ``model``: a model.RobotModel (the controller's possibly scaled model); ``gains``: a
     gains.Gains. Limits are taken from the model for the 5 arm joints. ``tasks`` is the
     priority order (eq. 33: joint limits, pose; then the posture level); ``add_task`` inserts
-    another task (tasks/base.Task) without touching the solve.
+    another task (tasks/base.Task) without touching the solve. ``reach='goal_aware'``: the
+    issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid').
     """
 
-    def __init__(self, model, gains, kind='stc', posture=True):
+    def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None):
         if kind not in ('stc', 'pd'):
             raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
-        self.model, self.gains, self.kind = model, gains, kind
+        if reach not in REACH_MODES:
+            raise ValueError(f'reach must be one of {REACH_MODES}, got {reach!r}')
+        self.model, self.gains, self.kind, self.reach = model, gains, kind, reach
+        goal_aware = reach == 'goal_aware'
+        if limit_mode is None:
+            limit_mode = 'pid' if goal_aware else 'pd'
         nv = model.nv
         arm_idx = np.arange(nv)[ARM]
         self.tracking = PredefinedTimeTracking(gains, kind)
         self.pose = PoseTask(nv, law=self.tracking)
         self.limits = JointLimits(arm_idx, model.lower[ARM], model.upper[ARM],
                                   gains.buffer_fraction, gains.ramp_fraction,
-                                  gains.kp_limit, gains.kd_limit, nv=nv)
+                                  gains.kp_limit, gains.kd_limit, nv=nv, mode=limit_mode)
         self.posture = (Posture(model, arm_idx, gains.posture_kp, gains.posture_kd,
                                 gains.posture_reference, released_by=self.pose,
                                 eps=gains.damping_threshold) if posture else None)
+        self.joint_path = self._ik = self.goal_plan = self._plan = None
+        self.torque_limit = TORQUE_LIMIT_NM if goal_aware else None
+        if goal_aware:
+            self._goal_aware(model, gains)
         self.tasks = [self.limits, self.pose] + ([self.posture] if posture else [])
         self.stack = LevelStack(nv, gains.damping_threshold)
         self.hid = self.stack.hid
         self._tau9 = np.zeros(9)
         self.has_goal = False        # False until the first step (then: hold start pose)
         self._reach = None           # (arm_joint_2 height, reach bound), see goal_problem
+
+    def _goal_aware(self, model, gains):
+        """The joint path, its posture task (wrapping the default one) and pose references."""
+        self.joint_path = JointTBGReference(model.nv, gains.t_s, r=gains.tbg_degree)
+        self.posture = JointPathPosture(model.nv, self.joint_path, gains.posture_kp,
+                                        gains.posture_kd, fallback=self.posture)
+        self.tracking.path = JointPathPoseReference(model, self.joint_path, self.pose)
 
     def add_task(self, task, priority=None):
         """Insert ``task`` at index ``priority`` of ``tasks`` (None: the lowest priority)."""
@@ -127,8 +165,13 @@ class PredefinedTimeController:
     deficit = property(lambda self: self.tracking._deficit)
 
     # ------------------------------------------------------------------ goals
-    def set_goal(self, t, position, quat_wxyz, q=None, qd=None):
-        """New goal: TBG window [t, t + t_s]; returns t_f. Restarts the STC integrator."""
+    def set_goal(self, t, position, quat_wxyz, q=None, qd=None, goal_configuration=None):
+        """New goal: TBG window [t, t + t_s]; returns t_f. Restarts the STC integrator.
+
+        ``goal_configuration`` (``reach='goal_aware'`` only): a goal_plan.GoalPlan or a q*
+        (8,) array, computed off the control path (``plan_goal``); None: the paper's reach.
+        """
+        self._set_plan(goal_configuration)
         self.pose.set_goal(position, quat_wxyz)
         t_f = self.tracking.start(t)
         self.has_goal = True
@@ -137,7 +180,38 @@ class PredefinedTimeController:
             self.pose.update(self.model.compute(q, qd), qd)
             self.tracking.capture(self.tracking.t_i, self.pose.e, self.pose.e_dot)
             self._capture(q)
+            self._start_path(self.tracking.t_i, q, qd)
         return t_f
+
+    def plan_goal(self, position, quat_wxyz, q, qd=None):
+        """goal_plan.plan_goal in this controller's model and t_s: tens to hundreds of ms, NOT
+        for the control path (the node: a worker; in-process runs: before the first step)."""
+        if self._ik is None:
+            self._ik = goal_plan.GoalIK(self.model, self.gains.buffer_fraction)
+        return goal_plan.plan_goal(self.model, position, quat_wxyz, q, qd, self.gains.t_s,
+                                   ik=self._ik)
+
+    def _set_plan(self, plan):
+        """Keep the goal's plan (goal-aware); the path starts at the capture of t_i."""
+        if plan is not None and self.reach != 'goal_aware':
+            raise ValueError("goal_configuration needs reach='goal_aware'")
+        if plan is not None and not isinstance(plan, goal_plan.GoalPlan):
+            q_star = np.asarray(plan, float).reshape(self.model.nv)
+            plan = goal_plan.GoalPlan('given', q_star.copy(), path_ok=True)
+        self.goal_plan = plan
+        self._plan = plan if plan is not None and plan.accepted else None
+        if self.joint_path is not None:
+            self.joint_path.hold()
+
+    def _start_path(self, t, q, qd):
+        """Start the joint path from the state at t >= t_i, first order back to t_i."""
+        plan = self._plan
+        if plan is None:
+            return
+        t_i = self.tracking.t_i
+        q_i = q - max(t - t_i, 0.0) * qd
+        self.joint_path.start(t_i, q_i, qd, plan.q_star, plan.delta)
+        self.tracking.path.enabled = bool(plan.path_ok)
 
     def goal_problem(self, position, q):
         """None if ``position`` is plausible from configuration ``q``, else the reason.
@@ -165,6 +239,7 @@ class PredefinedTimeController:
     def hold(self, q=None, qd=None):
         """Hold the current EE pose (at the next step, or of q if given) with no TBG window."""
         self.tracking.stop()
+        self._set_plan(None)
         if q is None:
             self.has_goal = False    # the next step takes its own pose as the goal
         else:
@@ -190,6 +265,7 @@ class PredefinedTimeController:
             self._hold_pose(terms.ee_position, terms.ee_rotation, q)
         if self.tracking.capture_pending:
             self._capture(q)
+            self._start_path(t, q, qd)
         levels = [task.compute(t, q, qd, terms) for task in self.tasks]
         c2 = time.perf_counter()
         tau, reports, solves = self.stack.solve(terms, levels)
@@ -197,6 +273,8 @@ class PredefinedTimeController:
             task.observe(report)      # the pose task: anti-windup from its achieved e''
         c3 = time.perf_counter()
         actuation.actuators_from_generalized(float(q[2]), tau, out=self._tau9)
+        if self.torque_limit is not None:   # goal-aware only (module docstring)
+            np.clip(self._tau9, -self.torque_limit, self.torque_limit, out=self._tau9)
         c4 = time.perf_counter()
         timings = {'model': c1 - c0, 'tasks': c2 - c1, 'hierarchy': c3 - c2,
                    'mapping': c4 - c3, 'total': c4 - c0}

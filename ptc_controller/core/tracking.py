@@ -7,6 +7,10 @@ is later: e_1i = e(t_k) - (t_k - t_i) e'(t_k), e_2i = e'(t_k). ``stop()`` leaves
 the references are identically zero and eq. 6 regulates the error. Between ticks the
 integrator advances by the measured period (at most MAX_DT; PERIOD_S before any).
 Anti-windup (super_twisting.py): ``realised(achieved)`` hands the law u - u_achieved.
+
+Option (issue 13, off by default): ``path`` = a tasks/joint_path.JointPathPoseReference. While
+it is active the references are e^d = e(q_ref(t)) of the joint TBG path instead of Theorem 1's
+h1 e_1i + h2 e_2i (a documented deviation; reason and argument in tasks/joint_path.py).
 """
 import numpy as np
 
@@ -40,6 +44,7 @@ class PredefinedTimeTracking:
         self.capture_pending = False  # e_1i, e_2i still to be captured
         self.t_i = self.t_f = None
         self._t_prev = None
+        self.path = None             # option: joint-path references (tasks/joint_path.py)
 
     def start(self, t):
         """New TBG window [t, t + t_s]; returns t_f. Restarts the STC integrator."""
@@ -71,7 +76,9 @@ class PredefinedTimeTracking:
         t_i. The returned array is owned by the law (overwritten by the next call)."""
         if self.capture_pending:
             self.capture(t, e, e_dot)
-        if self.window:
+        if self.window and self.path is not None and self.path.active:
+            self.path.fill(max(t, self.t_i), self.e1d, self.e2d, self.ff)
+        elif self.window:
             # [e^d; e^d'; e^d''] = [[h1, h2], [h1', h2'], [h1'', h2'']] @ [e_1i; e_2i]
             self._h_flat[:] = self.tbg.evaluate_scalar(max(t, self.t_i))
             np.matmul(self._h, self._initial, out=self._refs)

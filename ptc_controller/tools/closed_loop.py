@@ -30,6 +30,17 @@ class TsidStepper:
         return self
 
 
+def set_goal(controller, t, goal_p, goal_q, q, qd):
+    """The goal at tick 0. A goal-aware controller (``reach='goal_aware'``) first plans q*
+    (core/goal_plan.py) synchronously: fine in-process, where the loop waits; the node runs
+    the same planning off its control path."""
+    if getattr(controller, 'reach', 'paper') != 'goal_aware':
+        controller.set_goal(t, goal_p, goal_q)
+        return
+    plan = controller.plan_goal(goal_p, goal_q, q, qd)
+    controller.set_goal(t, goal_p, goal_q, goal_configuration=plan)
+
+
 def run(controller, q0, goal, steps, disturbance=False, on_tick=None, dt=PERIOD_S,
         torque_limit=TORQUE_LIMIT_NM):
     """Run ``controller`` (``set_goal(t, p, Q)``, ``step(t, q, qd)`` -> result with
@@ -52,7 +63,7 @@ def run(controller, q0, goal, steps, disturbance=False, on_tick=None, dt=PERIOD_
             t = world.time
             q, qd = world.state()
             if k == 0:
-                controller.set_goal(t, goal_p, goal_q)
+                set_goal(controller, t, goal_p, goal_q, q, qd)
             r = controller.step(t, q, qd)
             out['t'].append(t)
             out['q'].append(q)

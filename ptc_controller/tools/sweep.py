@@ -96,13 +96,14 @@ def _percentiles(x):
 
 
 # ------------------------------------------------------------------ one in-process run
-def make_controller(controller, gains_name, t_s, model_scale, tsid_options=None):
-    """('stc'|'pd', gain set) -> PredefinedTimeController; 'tsid-constant'|'tsid-minjerk'
-    -> TsidReach on the (scaled) URDF."""
+def make_controller(controller, gains_name, t_s, model_scale, tsid_options=None,
+                    reach='paper'):
+    """('stc'|'pd', gain set) -> PredefinedTimeController (``reach``: 'paper' | 'goal_aware',
+    core/controller.py); 'tsid-constant'|'tsid-minjerk' -> TsidReach on the (scaled) URDF."""
     if controller in ('stc', 'pd'):
         gains = load_gains(gains_name, t_s=t_s)
         return PredefinedTimeController(RobotModel(inertia_scale=model_scale), gains,
-                                        kind=controller)
+                                        kind=controller, reach=reach)
     if controller.startswith('tsid-'):
         opts = dict(kp_posture=0.0)
         opts.update(tsid_options or {})
@@ -113,18 +114,19 @@ def make_controller(controller, gains_name, t_s, model_scale, tsid_options=None)
 
 
 def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0,
-             disturbance=False, after_s=2.0, tsid_options=None, trace=False):
+             disturbance=False, after_s=2.0, tsid_options=None, trace=False, reach='paper'):
     """One reach from rest at q0 to goal = (p, Q wxyz), goal at t = 0, for t_s + after_s
     (``closed_loop.run``).
 
     Returns a dict of figures of merit (module docstring); with ``trace`` also the arrays
-    t, e_p, e_Q, q, qd, tau9 (applied).
+    t, e_p, e_Q, q, qd, tau9 (applied). ``reach='goal_aware'`` adds the goal plan's verdict,
+    feasibility and cost (``goal_plan``).
     """
     wall0 = time.perf_counter()
     goal_p = np.asarray(goal[0], float)
     goal_q = np.asarray(goal[1], float)
     goal_q = goal_q / np.linalg.norm(goal_q)
-    ctl = make_controller(controller, gains, t_s, model_scale, tsid_options)
+    ctl = make_controller(controller, gains, t_s, model_scale, tsid_options, reach)
     is_tsid = controller.startswith('tsid-')
     model = true_model()
     n = int(round((t_s + after_s) / PERIOD_S))
@@ -151,12 +153,22 @@ def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0
         out['damped_at_tf'] = bool(tick['damped'][k_f])
         out['limit_active_at_tf'] = bool(tick['limits_on'][k_f])
         out['limit_active_time_s'] = float(tick['limits_on'].sum() * PERIOD_S)
+        if ctl.goal_plan is not None:
+            out['goal_plan'] = plan_figures(ctl.goal_plan)
     else:
         out['qp_failures'] = int(ctl.failures)
         out['tsid_options'] = {'kp_posture': 0.0, **(tsid_options or {})}
     if trace:
         out['trace'] = {'t': np.arange(n + 1) * PERIOD_S, 'e_p': tick['e_p'], 'e_Q': tick['e_q'],
                         'q': run['q'], 'qd': run['qd'], 'tau9': run['applied']}
+    return out
+
+
+def plan_figures(plan):
+    """The JSON-able goal-time verdicts of a goal_plan.GoalPlan."""
+    out = {k: v for k, v in plan.info.items() if not k.startswith('q_star')}
+    out.update(verdict=plan.verdict, feasible=bool(plan.feasible), path_ok=bool(plan.path_ok),
+               via_bump=plan.delta is not None, wall_s=plan.wall_s, message=plan.message)
     return out
 
 
@@ -224,11 +236,12 @@ def make_problems(n, seed=0, base_range=0.5):
 
 
 def _run_task(task):
-    problem, condition, t_s, after_s = task
+    problem, condition, t_s, after_s, reach = task
     c = CONDITIONS[condition]
     try:
         r = simulate(problem['q0'], (problem['goal_p'], problem['goal_q']), 'stc',
-                     c['gains'], t_s, c['model_scale'], c['disturbance'], after_s)
+                     c['gains'], t_s, c['model_scale'], c['disturbance'], after_s,
+                     reach=reach)
     except Exception as exc:     # a run that fails is reported, not hidden
         r = {'error': f'{type(exc).__name__}: {exc}'}
     r.update({'problem': problem['index'], 'condition': condition, 't_s': t_s})
@@ -236,11 +249,11 @@ def _run_task(task):
 
 
 def run_sweep(n_starts=50, seed=0, t_s_values=T_S_VALUES, conditions=None, workers=2,
-              after_s=1.0, base_range=0.5, progress=print):
+              after_s=1.0, base_range=0.5, progress=print, reach='paper'):
     """All (problem x t_s x condition) runs; returns {'settings', 'runs', 'summary'}."""
     conditions = list(conditions or DEFAULT_CONDITIONS)
     problems = make_problems(n_starts, seed, base_range)
-    tasks = [(p, c, float(ts), after_s) for ts in sorted(t_s_values, reverse=True)
+    tasks = [(p, c, float(ts), after_s, reach) for ts in sorted(t_s_values, reverse=True)
              for c in conditions for p in problems]           # longest first
     wall0 = time.perf_counter()
     runs = []
@@ -259,7 +272,7 @@ def run_sweep(n_starts=50, seed=0, t_s_values=T_S_VALUES, conditions=None, worke
     wall = time.perf_counter() - wall0
     settings = {'n_starts': n_starts, 'seed': seed, 't_s_values': list(map(float, t_s_values)),
                 'conditions': {c: CONDITIONS[c] for c in conditions}, 'after_s': after_s,
-                'base_range_m': base_range, 'workers': workers, 'dt_s': PERIOD_S,
+                'base_range_m': base_range, 'workers': workers, 'reach': reach, 'dt_s': PERIOD_S,
                 'torque_limit_nm': TORQUE_LIMIT_NM, 'runs': len(tasks), 'wall_s': wall,
                 'in_process': 'World + PredefinedTimeController stepped directly, no ROS'}
     return {'settings': settings, 'problems': problems, 'runs': runs,
@@ -327,8 +340,11 @@ def main(argv=None):
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--after', type=float, default=1.0, help='seconds run after t_f')
     ap.add_argument('--out', type=Path, default=None, help='write the result as JSON')
+    ap.add_argument('--reach', choices=['paper', 'goal_aware'], default='paper',
+                    help="the controller's reach (core/controller.py; default: the paper's)")
     a = ap.parse_args(argv)
-    res = run_sweep(a.starts, a.seed, a.t_s, a.conditions, a.workers, a.after)
+    res = run_sweep(a.starts, a.seed, a.t_s, a.conditions, a.workers, a.after,
+                    reach=a.reach)
     print(json.dumps(res['summary'], indent=1, default=float))
     if a.out:
         a.out.write_text(json.dumps(res, indent=1, default=float))

@@ -26,6 +26,26 @@ hierarchy is evaluated as the activation-weighted combination over the active-se
 combinations (Mansard's continuous inverse, core/level_stack.py): the torque is continuous when a
 limit enters or leaves the active set; 2^|T| solves while |T| joints are in transition
 (usually 0 or 1).
+
+Option ``mode='pid'`` (issue 13; ``'pd'``, the paper's law above, is the default). With a
+controller model scaled by c = 0.8 (gravity included) the realised joint acceleration is
+qdd_j = c qdd_j* - (1 - c)(A^-1 b)_j, so the PD row settles at the depth
+(1 - c)(A^-1 g)_j / (c k_p) into its buffer: 0.32 rad measured on arm_joint_2, more than its
+0.27 rad buffer (findings.md) -- the hard limit is crossed. The pose task rejects the same
+deficit with the integrator v of eq. 6; the paper's limit rows have none. Here each row gets
+
+    qdd_j* = -k_p (q_j - q~_j) - k_d qd_j + v_j,      v_j' = -k_i a_j (q_j - q~_j),
+
+integrated only while the row is active (weighted by its activation a_j: no wind-up outside
+the buffer), leaking with time constant ``leak_s`` while a_j = 0, and clamped so that v_j only
+ever pushes *out of* the buffer (upper side v <= 0, lower side v >= 0) with |v_j| <= v_max
+(200 rad/s^2: the light wrist joints see much larger deficits than arm_joint_2's ~13 rad/s^2
+once the 2 N force acts; anti-windup). One row's loop on qdd = c u + d is
+s^3 + c k_d s^2 + c k_p s + c k_i (Routh: k_i < k_p k_d = 2000), so a constant deficit d is
+rejected; with the smooth activation the equilibrium is a small depth inside the ramp.
+k_i = 300 (prototype: on a sweep reach under model error the crossing of arm_joint_4 fell
+from 0.52 rad (PD) to 0.17 rad). The integral advances by the time between ``compute`` calls
+(at most MAX_DT).
 """
 import numpy as np
 
@@ -33,6 +53,8 @@ from ptc_controller.core.tasks.base import (Level, Task, index_view, smoothstep5
                                             smoothstep5_scalar, unit_rows_t)
 
 __all__ = ['JointLimits', 'smoothstep5', 'smoothstep5_scalar']
+MODES = ('pd', 'pid')
+MAX_DT = 0.05           # s: a longer gap (paused sim) does not wind the integral up
 
 
 class JointLimits(Task):
@@ -49,7 +71,7 @@ class JointLimits(Task):
     name = 'joint_limits'
 
     def __init__(self, joint_index, lower, upper, buffer_fraction=0.1, ramp_fraction=0.5,
-                 kp=50.0, kd=40.0, nv=None):
+                 kp=50.0, kd=40.0, nv=None, mode='pd', ki=300.0, leak_s=0.5, v_max=200.0):
         self.index = np.asarray(joint_index, dtype=int)
         self.lower = np.asarray(lower, dtype=float).copy()
         self.upper = np.asarray(upper, dtype=float).copy()
@@ -76,14 +98,45 @@ class JointLimits(Task):
         nv = int(self.index.max()) + 1 if nv is None and n else (nv or 0)
         self.jacobian_t = unit_rows_t(nv, self.index)
         self._edges = list(zip(self.q_lo.tolist(), self.q_hi.tolist()))
+        if mode not in MODES:
+            raise ValueError(f'joint-limit mode must be one of {MODES}, got {mode!r}')
+        if ki < 0.0 or leak_s <= 0.0 or v_max < 0.0:
+            raise ValueError('joint limits: need ki >= 0, leak_s > 0, v_max >= 0')
+        self.mode, self.ki, self.leak, self.v_max = mode, float(ki), 1.0 / leak_s, float(v_max)
+        self.v = np.zeros(n)         # the integral terms ('pid')
+        self._t_prev = None
 
     def compute(self, t, q, qd, terms):
         """The joint-limit level of eq. 27-29: rows e_j^T, targets qdd_j*, activations a_j."""
-        self.update(q, qd)
+        if self.mode == 'pid':
+            dt = 0.002 if self._t_prev is None else min(max(t - self._t_prev, 0.0), MAX_DT)
+            self._t_prev = t
+            self.update(q, qd, dt)
+        else:
+            self.update(q, qd)
         return Level(self.jacobian_t, self.target, activation=self.activation)
 
-    def update(self, q, qd):
-        """Activations and targets for the state (q, qd); returns self."""
+    def update(self, q, qd, dt=0.002):
+        """Activations and targets for the state (q, qd) ('pid': the integral advances by
+        dt); returns self."""
+        self._update_pd(q, qd)
+        if self.mode == 'pid' and (self.any_active or self.v.any()):
+            self._integrate(q, dt)
+        return self
+
+    def _integrate(self, q, dt):
+        """'pid': v_j' = -k_i a_j (q_j - q~_j), leak while inactive, outward-only clamp."""
+        a = self.activation
+        upper = self.side_activation[1::2] > 0.0
+        lower = self.side_activation[0::2] > 0.0
+        edge = np.where(upper, self.q_hi, self.q_lo)
+        self.v -= dt * self.ki * a * (q[self._take] - edge)
+        self.v -= dt * self.leak * (a <= 0.0) * self.v
+        self.v[upper] = np.clip(self.v[upper], -self.v_max, 0.0)
+        self.v[lower] = np.clip(self.v[lower], 0.0, self.v_max)
+        self.target += np.where(a > 0.0, self.v, 0.0)
+
+    def _update_pd(self, q, qd):
         qj = q[self._take]
         # the usual case, every joint outside its buffers: floats, no array work
         if all(lo <= x <= hi for x, (lo, hi) in zip(qj.tolist(), self._edges)):

@@ -1,0 +1,167 @@
+"""Goal-time planning of a goal-aware reach (issue 13): q* by IK, the joint path, feasibility.
+
+``plan_goal(model, position, quat_wxyz, q, qd, t_s)`` is a pure function (numpy + Pinocchio,
+its own Pinocchio data: no state shared with a running controller) returning a ``GoalPlan``:
+
+  1. q* = GoalIK.solve(goal, q)                                        (core/goal_ik.py)
+  2. among the best-ranked IK candidates of the same class (and the base yaw's +-2 pi
+     branches), the first whose TBG joint path q* + h1 (q - q*) keeps the EE orientation on
+     the short side of the goal (scalar part of Q_d* x Q >= min(ETA_MIN, ETA_REL eta(t_i)):
+     e_Q = vec(Q_d* x Q) of eq. 31 is no coordinate at 180 deg, E = (eta I + [eps]x)/2 is
+     singular at eta = 0 and the shortest-path sign flips) and whose smallest pose-level
+     eigenvalue along the path is >= LAM_PATH; else the one with the best such eigenvalue;
+  3. if the path still passes near a singularity, a via bump delta (tasks/joint_path.py) on
+     one arm joint that raises the path's smallest eigenvalue, staying out of the buffers;
+  4. feasibility.check of the path against pi/2 rad/s and 20 N m     (core/feasibility.py).
+
+Cost: the IK dominates (prototype, 50 sweep goals: median 41 ms, max 258 ms with the path
+checks; measured again by tests/reports). **It must not run inside the 500 Hz ``step``.**
+Intended use: the node runs ``plan_goal`` off the control path (a worker thread or process,
+the node's business), then calls ``controller.set_goal(t, p, Q, goal_configuration=plan)``
+with the state of that moment (the path starts from the state captured at t; q* does not
+depend on where the robot moved meanwhile, only the path does). In-process runs (sweep) call
+it synchronously before the first step (``PredefinedTimeController.plan_goal``).
+A plan whose verdict is 'unreachable' should be rejected by the caller (``plan.message``);
+'singular' / 'buffer' are accepted with a warning; ``plan.feasible`` False is said at goal time
+with the shortest feasible t_s (``plan.feasibility.reason``).
+"""
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ptc_controller.core import feasibility
+from ptc_controller.core.goal_ik import GoalIK
+from ptc_controller.core.robot import ARM
+from ptc_controller.core.rotations import quaternion_from_matrix
+from ptc_controller.core.tasks.joint_path import bump
+
+ETA_MIN = 0.2        # the path's orientation stays >= this far from the 180 deg flip ...
+ETA_REL = 0.8        # ... or >= 0.8 eta(t_i) when the start is already closer than that
+LAM_PATH = 5e-3      # smallest eigenvalue of J A^-1 J^T wanted along the joint path
+CANDIDATES = 6       # IK candidates tried for the path
+BUMPS = (0.4, -0.4, 0.8, -0.8)   # rad, via-bump magnitudes tried per arm joint
+
+
+@dataclass
+class GoalPlan:
+    verdict: str                     # ok | singular | buffer | unreachable (GoalIK)
+    q_star: np.ndarray               # (8,) the goal configuration (None if unreachable)
+    delta: np.ndarray = None         # (8,) via bump of the path, or None
+    path_ok: bool = False            # a candidate's path stays on the short side
+    path_min_eigenvalue: float = math.nan
+    feasibility: object = None       # feasibility.Feasibility of the path (None: unreachable)
+    ik: object = None                # goal_ik.GoalIKResult
+    wall_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def accepted(self):
+        return self.verdict != 'unreachable'
+
+    @property
+    def feasible(self):
+        return self.feasibility is None or self.feasibility.feasible
+
+    @property
+    def message(self):
+        """One log line for the goal's acceptance, rejection or warning."""
+        ik = self.ik
+        if not self.accepted:
+            return ('goal rejected: no configuration with every arm joint inside its hard '
+                    f'limits reaches it (IK, {ik.seeds_tried} seeds)')
+        text = {'ok': 'goal accepted', 'singular': 'goal accepted (warning: q* near a pose '
+                'singularity)', 'buffer': 'goal accepted (warning: reachable only with an arm '
+                f'joint {ik.buffer_depth:.3f} rad inside its limit buffer)'}[self.verdict]
+        if not self.feasible:
+            text += f'; infeasible within t_s: {self.feasibility.reason}'
+        return text
+
+
+def _eta(quat_goal, R):
+    w0, x0, y0, z0 = quat_goal
+    w, x, y, z = quaternion_from_matrix(R)
+    return abs(w0 * w + x0 * x + y0 * y + z0 * z)
+
+
+def path_scores(kin, q_i, q_star, quat_goal, n=21, delta=None, box=None):
+    """(min eta, min lambda) over the TBG joint path q* + h1 (q_i - q*) (+ b delta), qd_i = 0
+    (h1 is monotone: its values on a grid of [0, 1] suffice); eta = |scalar part of
+    Q_d* x Q(q)|; (0, 0) if an arm joint of the bumped path leaves ``box``."""
+    eta_min, lam_min = 1.0, math.inf
+    for x in np.linspace(0.0, 1.0, n):
+        a = 1.0 - 10.0 * x ** 3 + 15.0 * x ** 4 - 6.0 * x ** 5      # h1(x)
+        q = q_star + a * (q_i - q_star)
+        if delta is not None:
+            q = q + bump(x, 1.0)[0] * delta
+            if box is not None and (np.any(q[ARM] < box[0]) or np.any(q[ARM] > box[1])):
+                return 0.0, 0.0
+        eta_min = min(eta_min, _eta(quat_goal, kin.ee_pose(q)[1]))
+        lam_min = min(lam_min, kin.pose_eigenvalue(q))
+    return eta_min, lam_min
+
+
+def _choose_path(ik, res, q, quat_goal):
+    """Best (q*, path lambda) among the IK candidates (module docstring, step 2), or None."""
+    eta_need = min(ETA_MIN, ETA_REL * _eta(quat_goal, ik.kin.ee_pose(q)[1]))
+    cls_ok = 1 if res.verdict == 'buffer' else 0
+    best = None
+    for key, qc, _ in res.candidates[:CANDIDATES]:
+        if key[0] > cls_ok:
+            continue
+        for k in (0.0, 2.0 * math.pi, -2.0 * math.pi):   # base yaw: other orientation paths
+            qk = qc.copy()
+            qk[2] += k
+            eta_p, lam_p = path_scores(ik.kin, q, qk, quat_goal)
+            if eta_p < eta_need:
+                continue
+            if best is None or lam_p > best[1]:
+                best = (qk, lam_p)
+            if lam_p >= LAM_PATH:
+                return best, eta_need
+    return best, eta_need
+
+
+def _choose_bump(ik, q, q_star, quat_goal, eta_need, lam0):
+    """The via bump (one arm joint, BUMPS) that most raises the path's smallest eigenvalue."""
+    box = (ik.blo, ik.bhi)
+    delta = None
+    for j in range(ARM.start, ARM.stop):
+        for mag in BUMPS:
+            d = np.zeros(q.size)
+            d[j] = mag
+            eta_p, lam_p = path_scores(ik.kin, q, q_star, quat_goal, delta=d, box=box)
+            if eta_p >= eta_need and lam_p > lam0:
+                delta, lam0 = d, lam_p
+    return delta, lam0
+
+
+def plan_goal(model, position, quat_wxyz, q, qd, t_s, ik=None, via_bump=True):
+    """The GoalPlan of one goal from the state (q, qd) for the window length t_s."""
+    w0 = time.perf_counter()
+    ik = ik or GoalIK(model)
+    q = np.asarray(q, float)
+    qd = np.zeros_like(q) if qd is None else np.asarray(qd, float)
+    quat = np.asarray(quat_wxyz, float)
+    quat = tuple((quat / np.linalg.norm(quat)).tolist())
+    res = ik.solve(np.asarray(position, float), quat, q)
+    info = {'verdict': res.verdict, 'ik_wall_s': res.wall_s,
+            'position_residual': res.position_residual,
+            'rotation_residual': res.rotation_residual, 'buffer_margin': res.buffer_margin,
+            'min_eigenvalue': res.min_eigenvalue, 'q_star_ik': res.q.tolist()}
+    if not res.accepted:
+        return GoalPlan(res.verdict, None, ik=res, wall_s=time.perf_counter() - w0, info=info)
+    q_star, delta, lam = res.q, None, math.nan
+    best, eta_need = _choose_path(ik, res, q, quat)
+    if best is not None:
+        q_star, lam = best
+        if lam < LAM_PATH and via_bump:
+            delta, lam_b = _choose_bump(ik, q, q_star, quat, eta_need, lam)
+            info['path_min_eigenvalue_bumped'] = lam_b
+    f = feasibility.check(model, q, qd, q_star, t_s)
+    info.update({'feasible': f.feasible, 'pred_peak_arm_speed': f.peak_arm_speed,
+                 'pred_peak_torque': f.peak_torque, 'shortest_t_s': f.shortest_t_s,
+                 'q_star': q_star.tolist(), 'path_ok': best is not None})
+    return GoalPlan(res.verdict, q_star.copy(), delta, best is not None, lam, f, res,
+                    time.perf_counter() - w0, info)

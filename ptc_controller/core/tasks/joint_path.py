@@ -1,0 +1,183 @@
+"""Joint-space TBG path q(t_i) -> q* and the posture task that tracks it (issue 13, item 1;
+opt-in: the controller's ``reach='goal_aware'``; the default posture is tasks/posture.py).
+
+Reference. The same TBG of eq. 2-4 that shapes the task error (Theorem 1: e^d = h1 e_1i +
+h2 e_2i) is applied to the *joint* error q - q* (q* from core/goal_ik.py):
+
+    q_ref(t)   = q* + h1(t) (q_i - q*) + h2(t) qd_i (+ b(x) delta)
+    qd_ref(t)  =      h1'(t) (q_i - q*) + h2'(t) qd_i (+ b'(x) delta)
+    qdd_ref(t) =      h1''(t)(q_i - q*) + h2''(t) qd_i (+ b''(x) delta)
+
+so q_ref(t_i) = q_i, qd_ref(t_i) = qd_i (no jump at goal time, eq. 3) and q_ref = q*,
+qd_ref = qdd_ref = 0 from t_f on (eq. 2-3). Its speed is h1'(q_i - q*) + ..., peak
+1.875 |q_i - q*| / t_s per joint (max |p1'(x)| = 15/8 at x = 1/2, r = 5; core/feasibility.py).
+Optional via bump (beyond the paper): b(x) = 64 x^3 (1 - x)^3, x = (t - t_i)/t_s; b = b' = b''
+= 0 at both ends and b(1/2) = 1, so every boundary condition above still holds. The goal
+planner (core/goal_plan.py) picks delta when the straight path passes near a pose singularity.
+
+Posture task (``JointPathPosture``, lowest level). With a path started it asks, for all 8
+joints (base AND arm), in the null space of the limit and pose levels,
+
+    qdd* = qdd_ref - K_p (q - q_ref) - K_d (qd - qd_ref).
+
+Deviation from tasks/posture.py (which holds the start arm shape and leaves the base free):
+the base rows are needed because the A-weighted inverse (eq. 15) otherwise leaves the heavy
+base behind and the light arm carries the motion into a limit or a singularity (issue 13).
+The level is not released near a pose singularity (the prototype measured the release to
+hurt: the path itself leads out of it). Without a path (no q* given, a hold, or an unreachable
+goal) the task is the default posture task it wraps (``fallback``).
+
+Pose reference "joint path" (``JointPathPoseReference``, an option of core/tracking.py).
+Deviation from Theorem 1's e^d = h1 e_1i + h2 e_2i: e^d(t) = e(q_ref(t)), the task error of
+the joint path, with e^d' = J_r(q_ref) qd_ref and e^d'' = J_r qdd_ref + J_r' qd_ref. It is still
+a TBG-shaped reference: e^d(t_i) = e_1i, e^d'(t_i) = e_2i (q_ref(t_i) = q_i, qd_ref(t_i) = qd_i)
+and e^d = e^d' = e^d'' = 0 from t_f on (q_ref = q*, an exact IK solution, at rest), so eq. 6
+keeps its predefined-time argument (s = 0 => e = e^d, which vanishes at t_f). Reason: the
+straight task-space path of the paper's reference forces the 2-D self-motion through
+configurations nobody chose (limits, singularities, 7-73 rad/s arm speeds, issue 13); the
+image of a joint path is consistent with the posture level (both are satisfied at q = q_ref)
+and its joint speeds are known at goal time.
+"""
+import numpy as np
+import pinocchio as pin
+
+from ptc_controller.core.model import ModelTerms
+from ptc_controller.core.tasks.base import Level, Task, unit_rows_t
+from ptc_controller.core.tasks.pose import PoseTask
+from ptc_controller.core.tbg import TimeBaseGenerator
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def bump(x, t_s):
+    """(b, b', b'') of b(x) = 64 x^3 (1 - x)^3 in time, x = (t - t_i)/t_s clipped to [0, 1]."""
+    x = min(max(x, 0.0), 1.0)
+    u, v = x * (1.0 - x), 1.0 - 2.0 * x
+    return 64.0 * u ** 3, 192.0 * u * u * v / t_s, 192.0 * (2.0 * u * v * v - 2.0 * u * u) / t_s ** 2
+
+
+class JointTBGReference:
+    """q_ref, qd_ref, qdd_ref (n,) on one TBG window; ``evaluate(t)`` fills them."""
+
+    def __init__(self, n, t_s, r=5):
+        self.tbg = TimeBaseGenerator(t_s, r=r)
+        self.n = n
+        self.q_star, self.dq, self.qd_i, self.delta = (np.zeros(n) for _ in range(4))
+        self.q, self.qd, self.qdd = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.active = False
+        self._t = None               # time of the last evaluate (cache)
+
+    def start(self, t_i, q_i, qd_i, q_star, delta=None):
+        """A path from (q_i, qd_i) at t_i to q* at t_i + t_s."""
+        self.tbg.restart(t_i)
+        self.q_star[:] = q_star
+        self.dq[:] = np.asarray(q_i, float) - self.q_star
+        self.qd_i[:] = qd_i
+        self.delta[:] = 0.0 if delta is None else delta
+        self.active, self._t = True, None
+
+    def hold(self, q=None):
+        """No path: q_ref = q (or the last q*), rates zero; ``active`` False."""
+        self.active, self._t = False, None
+        if q is not None:
+            self.q_star[:] = q
+        self.dq.fill(0.0)
+        self.qd_i.fill(0.0)
+        self.delta.fill(0.0)
+
+    def evaluate(self, t):
+        """Fill q, qd, qdd at time t (before t_i: the values at t_i); returns self."""
+        if t == self._t:
+            return self
+        self._t = t
+        if not self.active:
+            self.q[:] = self.q_star
+            self.qd.fill(0.0)
+            self.qdd.fill(0.0)
+            return self
+        h1, h2, h1d, h2d, h1dd, h2dd = self.tbg.evaluate_scalar(max(t, self.tbg.t_i))
+        np.multiply(h1, self.dq, out=self.q)
+        self.q += h2 * self.qd_i
+        self.q += self.q_star
+        np.multiply(h1d, self.dq, out=self.qd)
+        self.qd += h2d * self.qd_i
+        np.multiply(h1dd, self.dq, out=self.qdd)
+        self.qdd += h2dd * self.qd_i
+        if self.delta.any():
+            b, bd, bdd = bump((max(t, self.tbg.t_i) - self.tbg.t_i) / self.tbg.t_s, self.tbg.t_s)
+            self.q += b * self.delta
+            self.qd += bd * self.delta
+            self.qdd += bdd * self.delta
+        return self
+
+    def target(self, q, qd, kp, kd):
+        """qdd* = qdd_ref - K_p (q - q_ref) - K_d (qd - qd_ref) (call after evaluate)."""
+        return self.qdd - kp * (q - self.q) - kd * (qd - self.qd)
+
+
+class JointPathPosture(Task):
+    """The lowest level: the joint TBG path for all nv joints while ``reference.active``,
+    else the wrapped default posture task ``fallback`` (tasks/posture.Posture or None)."""
+
+    name = 'posture'
+
+    def __init__(self, nv, reference, kp=25.0, kd=10.0, fallback=None):
+        self.reference, self.fallback = reference, fallback
+        self.kp, self.kd = float(kp), float(kd)
+        self.jacobian_t = unit_rows_t(nv, range(nv))
+        self._empty = Level(unit_rows_t(nv, ()), np.zeros(0))
+
+    def capture(self, q):
+        if self.fallback is not None:
+            self.fallback.capture(q)
+
+    def compute(self, t, q, qd, terms):
+        ref = self.reference
+        if not ref.active:
+            if self.fallback is None:
+                return self._empty
+            return self.fallback.compute(t, q, qd, terms)
+        ref.evaluate(t)
+        return Level(self.jacobian_t, ref.target(q, qd, self.kp, self.kd))
+
+    def observe(self, report):
+        self.report = report
+        if self.fallback is not None:
+            self.fallback.observe(report)
+
+
+class JointPathPoseReference:
+    """e^d, e^d', e^d'' = the pose task's error of the joint path (module docstring).
+
+    ``pose``: the controller's PoseTask (for the goal); the model terms at q_ref are computed
+    on a Pinocchio data of its own.
+    """
+
+    def __init__(self, model, reference, pose):
+        self.model, self.reference, self.pose = model, reference, pose
+        self.data = model.model.createData()
+        self._pose = PoseTask(model.nv)
+        self._zero = np.zeros(model.nv)
+        self.enabled = False         # the controller enables it for a plan whose path is ok
+
+    @property
+    def active(self):
+        return self.enabled and self.reference.active
+
+    def fill(self, t, e1d, e2d, ff):
+        """Write e(q_ref(t)), its rate and acceleration into e1d, e2d, ff."""
+        ref = self.reference.evaluate(t)
+        mod, data, fid = self.model.model, self.data, self.model.ee_frame_id
+        pin.forwardKinematics(mod, data, ref.q, ref.qd, self._zero)
+        pin.computeJointJacobians(mod, data, ref.q)
+        pl = pin.updateFramePlacement(mod, data, fid)
+        terms = ModelTerms(None, None, pl.translation.copy(), pl.rotation.copy(),
+                           pin.getFrameJacobian(mod, data, fid, _LWA),
+                           pin.getFrameClassicalAcceleration(mod, data, fid, _LWA).vector)
+        rp = self._pose
+        rp.goal_position[:] = self.pose.goal_position
+        rp.goal_quaternion = self.pose.goal_quaternion
+        rp.update(terms, ref.qd)
+        e1d[:] = rp.e
+        e2d[:] = rp.e_dot
+        ff[:] = rp.J @ ref.qdd + rp.Jdot_qd
