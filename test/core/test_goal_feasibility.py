@@ -1,0 +1,48 @@
+"""Goal-time feasibility (core/feasibility.py; issue 13): the TBG joint path's predicted peak
+arm speed and torque, and the shortest feasible t_s, on Table 1's goal from case 3's start."""
+import math
+
+import numpy as np
+import pytest
+
+from ptc_controller.core import cases as C
+from ptc_controller.core.feasibility import check, path_peaks
+from ptc_controller.core.goal_ik import GoalIK
+from ptc_controller.core.goal_plan import plan_goal
+from ptc_controller.core.model import RobotModel
+
+
+@pytest.fixture(scope='module')
+def case3():
+    m = RobotModel()
+    q0 = np.asarray(C.start(3)[0], float)
+    return m, q0, GoalIK(m).solve(*C.goal(), q0).q
+
+
+def test_predicted_peak_speed_formula(case3):
+    m, q0, q_star = case3
+    speed, _, _ = path_peaks(m, q0, np.zeros(8), q_star, 4.0, n=801)
+    assert speed == pytest.approx(1.875 * np.abs(q0 - q_star)[3:].max() / 4.0, rel=1e-4)
+
+
+def test_goal_infeasible_at_1s(case3):
+    """Feasible at the paper's t_s = 4 s; at 1 s the predicted arm speed is ~2.0 rad/s
+    (> pi/2) and the shortest feasible t_s ~1.27 s."""
+    m, q0, q_star = case3
+    f4 = check(m, q0, np.zeros(8), q_star, 4.0)
+    f1 = check(m, q0, np.zeros(8), q_star, 1.0)
+    assert f4.feasible and not f1.feasible
+    assert f1.peak_arm_speed == pytest.approx(2.0, abs=0.05) and f1.peak_arm_speed > math.pi / 2
+    assert f1.peak_torque <= 20.0                    # the speed, not the torque, is the bound
+    assert f1.shortest_t_s == pytest.approx(1.27, abs=0.02)
+    assert check(m, q0, np.zeros(8), q_star, f1.shortest_t_s + 1e-3).feasible
+    assert not check(m, q0, np.zeros(8), q_star, f1.shortest_t_s - 0.02).feasible
+    assert 'shortest feasible t_s 1.27 s' in f1.reason
+
+
+def test_plan_says_so_at_goal_time(case3):
+    m, q0, _ = case3
+    plan = plan_goal(m, *C.goal(), q0, None, 1.0)
+    assert plan.accepted and not plan.feasible
+    assert 'infeasible within t_s' in plan.message and '1.27' in plan.message
+    assert plan_goal(m, *C.goal(), q0, None, 4.0).feasible
