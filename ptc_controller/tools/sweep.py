@@ -15,6 +15,11 @@ drawn independently, arm joints uniformly inside their limits *outside* the 10 %
 buffers, base x, y uniform in +-``base_range`` m and yaw in +-pi; the goal pose is the forward
 kinematics of the goal configuration (so it is reachable). Each problem runs at every t_s of
 ``T_S_VALUES`` under every condition of ``CONDITIONS``; one run lasts t_s + ``after_s``.
+
+``--reach goal_aware`` (``run_sweep(reach=...)``) runs the issue-13 goal-aware reach
+(core/controller.py): the goal plan (IK q*, joint path, feasibility; core/goal_plan.py) is
+computed synchronously at tick 0 by ``closed_loop.set_goal`` and its verdicts are kept per
+run (``goal_plan``); the default is the paper's reach, unchanged.
 """
 import argparse
 import json
