@@ -108,10 +108,13 @@ class PredefinedTimeController:
     gains.Gains. Limits are taken from the model for the 5 arm joints. ``tasks`` is the
     priority order (eq. 33: joint limits, pose; then the posture level); ``add_task`` inserts
     another task (tasks/base.Task) without touching the solve. ``reach='goal_aware'``: the
-    issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid').
+    issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid');
+    ``path_release``: its path posture level is released near a pose singularity
+    (tasks/joint_path.py).
     """
 
-    def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None):
+    def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
+                 path_release=False):
         if kind not in ('stc', 'pd'):
             raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
         if reach not in REACH_MODES:
@@ -133,7 +136,7 @@ class PredefinedTimeController:
         self.joint_path = self._ik = self.goal_plan = self._plan = None
         self.torque_limit = TORQUE_LIMIT_NM if goal_aware else None
         if goal_aware:
-            self._goal_aware(model, gains)
+            self._goal_aware(model, gains, path_release)
         self.tasks = [self.limits, self.pose] + ([self.posture] if posture else [])
         self.stack = LevelStack(nv, gains.damping_threshold)
         self.hid = self.stack.hid
@@ -141,11 +144,13 @@ class PredefinedTimeController:
         self.has_goal = False        # False until the first step (then: hold start pose)
         self._reach = None           # (arm_joint_2 height, reach bound), see goal_problem
 
-    def _goal_aware(self, model, gains):
+    def _goal_aware(self, model, gains, release):
         """The joint path, its posture task (wrapping the default one) and pose references."""
         self.joint_path = JointTBGReference(model.nv, gains.t_s, r=gains.tbg_degree)
         self.posture = JointPathPosture(model.nv, self.joint_path, gains.posture_kp,
-                                        gains.posture_kd, fallback=self.posture)
+                                        gains.posture_kd, fallback=self.posture,
+                                        released_by=self.pose if release else None,
+                                        eps=gains.damping_threshold)
         self.tracking.path = JointPathPoseReference(model, self.joint_path, self.pose)
 
     def add_task(self, task, priority=None):

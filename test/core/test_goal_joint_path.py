@@ -3,7 +3,7 @@ at t_i and t_f, derivatives, the posture target, the 'joint path' pose reference
 import numpy as np
 import pytest
 
-from ptc_controller.core import cases as C
+from ptc_controller.core import actuation, cases as C
 from ptc_controller.core.controller import PredefinedTimeController
 from ptc_controller.core.gains import load_gains
 from ptc_controller.core.model import RobotModel
@@ -83,3 +83,28 @@ def test_pose_references_follow_the_path(model):
     # a hold drops the path: the default references (none) and the wrapped posture
     ctl.hold(q0, np.zeros(8))
     assert not ctl.joint_path.active and not ctl.tracking.path.active
+
+
+def test_path_level_release_option():
+    """released_by: weight 0 at or below the damping threshold, 1 from 2 eps (posture rule)."""
+    class Pose:
+        report = None
+    pose = Pose()
+    ref = JointTBGReference(8, 1.0)
+    ref.start(0.0, np.zeros(8), np.zeros(8), np.ones(8))
+    task = JointPathPosture(8, ref, released_by=pose, eps=1e-3)
+    assert task.compute(0.1, np.zeros(8), np.zeros(8), None).weight == 1.0  # no report yet
+    for lam, w in ((5e-4, 0.0), (1e-3, 0.0), (2e-3, 1.0), (1.0, 1.0)):
+        pose.report = type('R', (), {'min_eigenvalue': lam})()
+        assert task.compute(0.1, np.zeros(8), np.zeros(8), None).weight == w
+    assert JointPathPosture(8, ref).compute(0.1, np.zeros(8), np.zeros(8), None).weight == 1.0
+
+
+def test_goal_aware_clamps_actuator_torques(model):
+    ctl = PredefinedTimeController(model, load_gains('paper', t_s=0.2), reach='goal_aware')
+    q0 = np.asarray(C.start(1)[0], float)
+    ctl.set_goal(0.0, *C.goal(), goal_configuration=ctl.plan_goal(*C.goal(), q0))
+    r = ctl.step(0.0, q0 + 0.3, np.full(8, 3.0))           # far off the path: large torques
+    assert np.abs(r.actuator_torque).max() <= 20.0
+    unclamped = actuation.actuators_from_generalized(float(q0[2] + 0.3), r.generalized_torque)
+    assert np.abs(unclamped).max() > 20.0

@@ -23,9 +23,14 @@ joints (base AND arm), in the null space of the limit and pose levels,
 Deviation from tasks/posture.py (which holds the start arm shape and leaves the base free):
 the base rows are needed because the A-weighted inverse (eq. 15) otherwise leaves the heavy
 base behind and the light arm carries the motion into a limit or a singularity (issue 13).
-The level is not released near a pose singularity (the prototype measured the release to
-hurt: the path itself leads out of it). Without a path (no q* given, a hold, or an unreachable
-goal) the task is the default posture task it wraps (``fallback``).
+Release near a pose singularity (``released_by``, option; off by default as in the
+prototype): the level's weight is tasks/posture.posture_weight of the pose level's smallest
+eigenvalue, the default posture's rule. Measured on Table 1 case 3 with the derived gains
+(singular start, tool vertical): without the release the held path keeps the robot in the
+singular configuration while the pose reference moves on (peak arm speed 16.8 rad/s, 20 N m);
+released, 7.2 rad/s and 10.7 N m (the paper reach's figures), converged, no limit crossed.
+Without a path (no q* given, a hold, or an unreachable goal) the task is the default posture
+task it wraps (``fallback``).
 
 Pose reference "joint path" (``JointPathPoseReference``, an option of core/tracking.py).
 Deviation from Theorem 1's e^d = h1 e_1i + h2 e_2i: e^d(t) = e(q_ref(t)), the task error of
@@ -44,6 +49,7 @@ import pinocchio as pin
 from ptc_controller.core.model import ModelTerms
 from ptc_controller.core.tasks.base import Level, Task, unit_rows_t
 from ptc_controller.core.tasks.pose import PoseTask
+from ptc_controller.core.tasks.posture import posture_weight
 from ptc_controller.core.tbg import TimeBaseGenerator
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -117,12 +123,16 @@ class JointTBGReference:
 
 class JointPathPosture(Task):
     """The lowest level: the joint TBG path for all nv joints while ``reference.active``,
-    else the wrapped default posture task ``fallback`` (tasks/posture.Posture or None)."""
+    else the wrapped default posture task ``fallback`` (tasks/posture.Posture or None).
+    ``released_by``: the task (the pose task) whose conditioning releases the path level
+    (posture_weight with threshold ``eps``); None: never released."""
 
     name = 'posture'
 
-    def __init__(self, nv, reference, kp=25.0, kd=10.0, fallback=None):
+    def __init__(self, nv, reference, kp=25.0, kd=10.0, fallback=None, released_by=None,
+                 eps=0.0):
         self.reference, self.fallback = reference, fallback
+        self.released_by, self.eps = released_by, float(eps)
         self.kp, self.kd = float(kp), float(kd)
         self.jacobian_t = unit_rows_t(nv, range(nv))
         self._empty = Level(unit_rows_t(nv, ()), np.zeros(0))
@@ -138,7 +148,11 @@ class JointPathPosture(Task):
                 return self._empty
             return self.fallback.compute(t, q, qd, terms)
         ref.evaluate(t)
-        return Level(self.jacobian_t, ref.target(q, qd, self.kp, self.kd))
+        weight = 1.0
+        report = None if self.released_by is None else self.released_by.report
+        if report is not None:
+            weight = posture_weight(report.min_eigenvalue, self.eps)
+        return Level(self.jacobian_t, ref.target(q, qd, self.kp, self.kd), weight=weight)
 
     def observe(self, report):
         self.report = report
