@@ -104,7 +104,7 @@ def test_goal_aware_clamps_actuator_torques(model):
     ctl = PredefinedTimeController(model, load_gains('paper', t_s=0.2), reach='goal_aware')
     q0 = np.asarray(C.start(1)[0], float)
     ctl.set_goal(0.0, *C.goal(), goal_configuration=ctl.plan_goal(*C.goal(), q0))
-    r = ctl.step(0.0, q0 + 0.3, np.full(8, 3.0))           # far off the path: large torques
+    r = ctl.step(0.0, q0 + 0.3, np.full(8, 20.0))          # far off the path: large torques
     assert np.abs(r.actuator_torque).max() <= 20.0
     unclamped = actuation.actuators_from_generalized(float(q0[2] + 0.3), r.generalized_torque)
     assert np.abs(unclamped).max() > 20.0
