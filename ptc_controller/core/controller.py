@@ -109,12 +109,12 @@ class PredefinedTimeController:
     priority order (eq. 33: joint limits, pose; then the posture level); ``add_task`` inserts
     another task (tasks/base.Task) without touching the solve. ``reach='goal_aware'``: the
     issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid');
-    ``path_release``: its path posture level is released near a pose singularity
-    (tasks/joint_path.py).
+    ``path_release`` (default True): its path posture level is released near a pose
+    singularity (tasks/joint_path.py; measured better in every sweep cell and in case 3).
     """
 
     def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
-                 path_release=False):
+                 path_release=True):
         if kind not in ('stc', 'pd'):
             raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
         if reach not in REACH_MODES:

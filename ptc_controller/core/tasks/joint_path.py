@@ -23,12 +23,15 @@ joints (base AND arm), in the null space of the limit and pose levels,
 Deviation from tasks/posture.py (which holds the start arm shape and leaves the base free):
 the base rows are needed because the A-weighted inverse (eq. 15) otherwise leaves the heavy
 base behind and the light arm carries the motion into a limit or a singularity (issue 13).
-Release near a pose singularity (``released_by``, option; off by default as in the
-prototype): the level's weight is tasks/posture.posture_weight of the pose level's smallest
-eigenvalue, the default posture's rule. Measured on Table 1 case 3 with the derived gains
-(singular start, tool vertical): without the release the held path keeps the robot in the
-singular configuration while the pose reference moves on (peak arm speed 16.8 rad/s, 20 N m);
-released, 7.2 rad/s and 10.7 N m (the paper reach's figures), converged, no limit crossed.
+Release near a pose singularity (``released_by``; the controller's goal-aware default, its
+``path_release``; the prototype had it off): the level's weight is tasks/posture.posture_weight
+of the pose level's smallest eigenvalue, the default posture's rule. Measured on Table 1
+case 3 with the derived gains (singular start, tool vertical): without the release the held
+path keeps the robot in the singular configuration while the pose reference moves on (peak
+arm speed 16.8 rad/s, 20 N m); released, 7.2 rad/s and 10.7 N m (the paper reach's figures),
+converged, no limit crossed. Sweep (50 seeded reaches x t_s 1/2/4/8 s, converged at t_f
+without crossing): nominal 64/68/78/80 % -> 90/94/94/94 %, 0.8 model + 2 sin(t) N with the
+derived gains 10/18/24/32 % -> 14/18/30/40 %.
 Without a path (no q* given, a hold, or an unreachable goal) the task is the default posture
 task it wraps (``fallback``).
 
