@@ -48,7 +48,9 @@ step). Then, from the state captured at t_i:
     the previous command, and a near-singular tick then runs away: measured by the prototype,
     speeds of 1e6 rad/s).
 Without a goal configuration (or with an unreachable plan) a goal-aware controller reaches
-like the paper's (posture 'start' level, Theorem 1 references), with the robust limit rows.
+like the paper's (posture 'start' level, Theorem 1 references), with the robust limit rows
+and the torque clamp. ``goal_plan`` keeps the last plan (q*, residuals, verdicts, feasibility:
+the node's diagnostics).
 """
 import time
 from dataclasses import dataclass, field
