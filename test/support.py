@@ -9,7 +9,8 @@ import functools
 import numpy as np
 
 from ptc_controller.core.robot import (ACTUATOR_NAMES, ARM, ARM_JOINT_NAMES,  # noqa: F401
-                                       BASE_JOINT_NAMES, JOINT_NAMES)
+                                       BASE_JOINT_NAMES, JOINT_NAMES, PERIOD_S,
+                                       REJECT_FACTOR, TORQUE_LIMIT_NM)
 
 
 # ---------------------------------------------------------------------- the robot's numbers
@@ -188,3 +189,9 @@ def on_state(ctl, msg):
 def commands(fake):
     """The commands a fake node published, as arrays."""
     return fake.pubs['/effort_controller/commands'].data
+
+
+# The limits the in-process node tests work against (ptc_controller.core.robot).
+LIMIT = TORQUE_LIMIT_NM           # N m, actuator limit of the sim (default) and the paper
+CEILING = REJECT_FACTOR * LIMIT   # beyond this the sim rejects a command: never published
+DT = PERIOD_S

@@ -22,15 +22,7 @@ from ptc_msgs_py.fastpath import MESSAGE_PATHS
 from support import (FakeClock, FakeLogger, clock, commands, goal_msg, gravity_command,
                      joint_state, make_controller_node, make_sim, on_state, one_line_per_kind)
 
-LIMIT = TORQUE_LIMIT_NM       # N m, actuator limit of the sim (default) and the paper
-CEILING = REJECT_FACTOR * LIMIT   # beyond this the sim rejects a command: never published
-DT = PERIOD_S
-
-
-@pytest.fixture(params=MESSAGE_PATHS)
-def messages(request):
-    """The node's message path: 'cdr' (the default of ptc controller / ptc sim) or 'rclpy'."""
-    return request.param
+from support import CEILING, DT, LIMIT  # noqa: E402,F401
 
 
 # ------------------------------------------------------------------ controller: state input

@@ -21,15 +21,7 @@ from ptc_sim.world import PaperDisturbance, World
 from support import (arm_margins, commands, goal_msg, gravity_command, joint_state,
                      make_controller_node, make_sim, on_state)
 
-LIMIT = TORQUE_LIMIT_NM       # N m, actuator limit of the sim (default) and the paper
-CEILING = REJECT_FACTOR * LIMIT   # beyond this the sim rejects a command: never published
-DT = PERIOD_S
-
-
-@pytest.fixture(params=MESSAGE_PATHS)
-def messages(request):
-    """The node's message path: 'cdr' (the default of ptc controller / ptc sim) or 'rclpy'."""
-    return request.param
+from support import CEILING, DT, LIMIT  # noqa: E402,F401
 
 
 # ------------------------------------------------------------------ closed loops in PyBullet
