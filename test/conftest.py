@@ -37,6 +37,16 @@ def children(tmp_path):
         def all(self):
             return list(started)
 
-    yield _Starter()
-    for child in reversed(started):
-        child.stop()
+    try:
+        yield _Starter()
+    finally:
+        # every child is ended by its pid, then its group; one failing stop must not skip
+        # the others (the first error is raised once all were tried)
+        errors = []
+        for child in reversed(started):
+            try:
+                child.stop()
+            except Exception as exc:  # noqa: BLE001 - re-raised below
+                errors.append(exc)
+        if errors:
+            raise errors[0]

@@ -8,6 +8,7 @@ from the recording.
 import argparse
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -51,7 +52,11 @@ def run(sc: Scenario, progress=print):
                  f'running to t = {t_i + duration:.3f} s')
         watch(stack, t_i, t_i + duration, progress)
     finally:
-        # sim and controller first, the recorder last so it sees everything
+        # sim and controller first, the recorder last so it sees everything; a second
+        # SIGTERM / SIGHUP must not cut this short
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            if signal.getsignal(sig) is _terminate:
+                signal.signal(sig, signal.SIG_IGN)
         codes = stack.stop(order=('sim', 'controller', 'recorder'))
     bad = {k: v for k, v in codes.items() if v != 0}
     if bad:
@@ -61,6 +66,22 @@ def run(sc: Scenario, progress=print):
     figures = write_figures(sc.out)
     (sc.out.with_suffix('.json')).write_text(json.dumps(result, indent=2, default=float))
     return result, figures
+
+
+class Terminated(Exception):
+    """SIGTERM or SIGHUP arrived: ``run`` stops its nodes (its ``finally``) and main exits."""
+
+
+def _terminate(signum, frame):
+    raise Terminated(signal.Signals(signum).name)
+
+
+def install_stop_handlers():
+    """SIGTERM and SIGHUP (a harness's timeout, a closed terminal) end the demo like SIGINT:
+    the exception unwinds ``run`` and its ``finally`` stops the three nodes by pid. (SIGKILL
+    cannot be caught: the nodes then outlive the demo; test/ci_guards.py reports them.)"""
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _terminate)
 
 
 def watch(stack, t_i, t_end, progress):
@@ -125,11 +146,15 @@ def main(argv=None) -> int:
                   duration=a.duration, mode=a.mode, out=a.out).resolved()
     print(f'ptc demo: case {sc.case}, {sc.controller} controller, gains {sc.gains}, model '
           f'scale {sc.model_scale}, disturbance {"on" if sc.disturbance else "off"}, {sc.mode}')
+    install_stop_handlers()
     try:
         result, figures = run(sc)
     except (RuntimeError, TimeoutError) as exc:
         print(f'ptc demo: failed: {exc}', file=sys.stderr)
         return 1
+    except (Terminated, KeyboardInterrupt) as exc:
+        print(f'ptc demo: stopped ({exc or "SIGINT"}); every node stopped', file=sys.stderr)
+        return 130
     print('\n'.join(metrics.summary_lines(result)))
     print(f'recording: {sc.out}  (open it in Foxglove; layout: share/ptc_controller/config/'
           'foxglove_layout.json)')

@@ -5,6 +5,7 @@ discovery limited to localhost, every child in its own process group and ended b
 pid (SIGINT, wait, SIGKILL of the group only if it hangs), and waits on conditions with
 timeouts instead of sleeps.
 """
+import fcntl
 import os
 import random
 import signal
@@ -20,9 +21,43 @@ from ptc_msgs_py.topics import message_class, qos
 PTC = str(Path(sys.prefix) / 'bin' / 'ptc')  # the installed command, as users run it
 
 
+DOMAIN_IDS = range(1, 101)
+LOCK_PATTERN = '/tmp/ptc-ros-domain-{}.lock'
+_domain_locks = {}  # domain id -> open lock file, held for this process's lifetime
+
+
 def choose_domain_id() -> int:
-    """A domain id for this run: random in 1..100, seeded by pid and time."""
-    return random.Random(os.getpid() * 1_000_003 + time.time_ns()).randint(1, 100)
+    """A domain id for this run, free on this host: starting at a random id in 1..100 (seeded
+    by pid and time), the first whose lock file ``/tmp/ptc-ros-domain-<N>.lock`` this process
+    can lock exclusively (``fcntl.flock``, non-blocking). The lock is held until the process
+    exits (the kernel drops it then, also after SIGKILL), so concurrent runs on one host never
+    share a domain; a process that calls this twice gets two different ids.
+    RuntimeError if all 100 are taken."""
+    ids = list(DOMAIN_IDS)
+    first = random.Random(os.getpid() * 1_000_003 + time.time_ns()).randrange(len(ids))
+    for n in ids[first:] + ids[:first]:
+        if n in _domain_locks:
+            continue
+        try:
+            f = open(LOCK_PATTERN.format(n), 'a')
+        except OSError:  # e.g. another user's file we may not open: taken
+            continue
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _domain_locks[n] = f
+        return n
+    raise RuntimeError(f'no free ROS domain id in {ids[0]}..{ids[-1]} on this host '
+                       f'(all {LOCK_PATTERN.format("N")} locked)')
+
+
+def release_domain_id(domain_id: int) -> None:
+    """Give a domain id chosen by this process back (its nodes must be gone)."""
+    f = _domain_locks.pop(domain_id, None)
+    if f is not None:
+        f.close()
 
 
 def isolate_environment(domain_id: int) -> None:
@@ -90,17 +125,27 @@ class Child:
             os.kill(self.pid, sig)
 
     def stop(self, sig=signal.SIGINT, timeout: float = 15.0) -> int:
-        """End this child by its pid; SIGKILL its group only if it hangs."""
-        if self.alive():
-            os.kill(self.pid, sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        if not self._log.closed:
-            self._log.close()
+        """End this child by its pid; SIGKILL its group if it hangs, and whatever is left in
+        its group once it has exited (a grandchild must not outlive it)."""
+        try:
+            if self.alive():
+                os.kill(self.pid, sig)
+                try:
+                    self.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    self._kill_group()
+                    self.proc.wait(5)
+            self._kill_group()
+        finally:
+            if not self._log.closed:
+                self._log.close()
         return self.proc.returncode
+
+    def _kill_group(self):
+        try:
+            os.killpg(self.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):  # the group is empty: nothing left
+            pass
 
 
 class TopicProbe:

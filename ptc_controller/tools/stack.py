@@ -203,10 +203,20 @@ class Stack:
     def stop(self, order=('controller', 'sim', 'recorder')):
         """Stop the nodes by pid in ``order`` (the recorder last: it sees everything);
         returns {name: exit code} of those started."""
-        codes = {name: self.children[name].stop() for name in order if name in self.children}
-        if self.probe is not None:
-            self.probe.close()
-            self.probe = None
+        codes, errors = {}, []
+        try:
+            for name in [*order, *(n for n in self.children if n not in order)]:
+                if name in self.children:
+                    try:  # one failing stop must not leave the others running
+                        codes[name] = self.children[name].stop()
+                    except Exception as exc:  # noqa: BLE001 - re-raised below
+                        errors.append(exc)
+        finally:
+            if self.probe is not None:
+                self.probe.close()
+                self.probe = None
+        if errors:
+            raise errors[0]
         return codes
 
     def load_stats(self, codes):
