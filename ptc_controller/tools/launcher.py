@@ -158,9 +158,12 @@ class TopicProbe:
     def __init__(self, name='ptc_probe'):
         import rclpy  # deferred: rclpy, only for the tools that watch topics
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
         self._rclpy = rclpy
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        # no rclpy signal handlers: the process that owns the probe (ptc demo, a test run)
+        # handles SIGINT / SIGTERM itself and closes the probe on its way out
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
