@@ -1,16 +1,141 @@
-"""Integration over real ROS 2 (DDS, separate processes, lockstep): the issue-5 behaviours."""
+"""Integration over real ROS 2 (DDS, separate processes, lockstep): the README's demos and the
+issue-5 behaviours.
+
+Verdicts come from the independent judge (node_support.UrdfJudge: forward kinematics of the
+recorded /joint_states against the goal that was *sent*, hard limits from the URDF text); the
+controller's own /ptc/task_error is compared with the judge, never used instead of it. Each
+``ptc demo`` run is a module-scoped fixture shared by several tests (a run costs ~30 s).
+"""
 import json
 import math
 import signal
-import subprocess
 
 import numpy as np
 import pytest
 
+from node_support import judge, judge_recording, run_cli, stamp
 from rosutil import PTC, wait_for
+from ptc_controller.core import cases
 from ptc_msgs_py import topics as T
 
-BOUND_P, BOUND_Q = 1e-3, 1e-3
+DEMO_TIMEOUT_S = 900.0
+# README "What the demo shows" / "Results" (case3_derived row, the `ptc demo` defaults):
+# e_p(t_f) 0.00147 mm, e_Q(t_f) 8.26e-06, max after t_f 0.00369 mm / 2.07e-05; lockstep
+# runs are deterministic (two runs here gave the same digits), so the allowance is for a
+# change of platform or library version, not noise: ~5-7x the figure, far below the 1 mm /
+# 1e-3 target the README states for the demo.
+DEFAULT_TF = dict(e_p=0.01e-3, e_q=5e-5)              # README 0.0015 mm / 1e-5 (x7, x6)
+DEFAULT_AFTER = dict(e_p=0.02e-3, e_q=1e-4)           # README 0.00369 mm / 2.07e-5 (x5, x5)
+# README: "arm_joint_2 crosses its hard limit by about 0.05 rad" (table: 0.0495 rad) -- a
+# known defect (issue 13 will change it): this test documents what is measured, +-0.01 rad.
+J2_CROSSING_BAND = (0.04, 0.06)
+# README: "arm joints reach about 7 rad/s at the singular start" (measured 7.25).
+ARM_SPEED_BAND = (6.0, 8.5)
+# README table, case1 (paper gains, perfect model): 0.00228 mm / 3.88e-07, max after t_f
+# 0.00228 mm / 7.54e-07: allowed ~4x / ~5x.
+CASE1_TF = dict(e_p=0.01e-3, e_q=2e-6)
+CASE1_AFTER = dict(e_p=0.01e-3, e_q=4e-6)
+# the judge and the controller's own error: same joint states, same URDF; they differ only
+# by rounding (measured 7e-16 m / 6e-16)
+AGREE = 1e-9
+# second goal mid-motion (case 1, paper gains), judged at the first state seen after t_f:
+# measured 0.00086 mm / 7.9e-07; allowed ~12x (the state judged is the one the poll sees)
+SECOND_GOAL = dict(e_p=0.01e-3, e_q=1e-5)
+
+
+def run_demo(tmp_path_factory, name, *args):
+    out = tmp_path_factory.mktemp(name) / f'{name}.mcap'
+    code, stdout, stderr = run_cli([PTC, 'demo', *args, '--out', out], DEMO_TIMEOUT_S)
+    assert code == 0, stdout + stderr
+    return dict(out=out, stdout=stdout, metrics=json.loads(out.with_suffix('.json').read_text()),
+                judged=judge_recording(out, cases.goal()))
+
+
+@pytest.fixture(scope='module')
+def default_demo(tmp_path_factory):
+    """`ptc demo` with no option: case 3, derived gains, model x 0.8, 2 sin(t) N, stc,
+    lockstep (interface.md's defaults)."""
+    return run_demo(tmp_path_factory, 'demo')
+
+
+@pytest.fixture(scope='module')
+def case1_demo(tmp_path_factory):
+    return run_demo(tmp_path_factory, 'case1', '--case', '1', '--gains', 'paper')
+
+
+def test_default_demo_runs_the_readme_settings(default_demo):
+    from ptc_msgs_py.bag import read_metadata
+    assert ('ptc demo: case 3, stc controller, gains derived, model scale 0.8, disturbance on, '
+            'lockstep') in default_demo['stdout']
+    meta = read_metadata(default_demo['out'])['ptc']
+    assert {k: meta[k] for k in ('case', 'controller', 'gains', 'model_scale', 'disturbance',
+                                 'mode')} == dict(case='3', controller='stc', gains='derived',
+                                                  model_scale='0.8', disturbance='True',
+                                                  mode='lockstep')
+    j = default_demo['judged']
+    # the goal sent is Table 1's, recorded once; the reach starts at t = 0 (hold until goal)
+    (pose,) = j['goals_recorded']
+    p, o = pose.position, pose.orientation
+    assert (p.x, p.y, p.z, o.w, o.x, o.y, o.z) == (1.0, 2.0, 0.3, 0.7071, 0.0, 0.7071, 0.0)
+    assert j['t_i'] == 0.0 and j['t_f'] == pytest.approx(4.0)
+    assert 'error at t_f' in default_demo['stdout']
+    assert list(default_demo['out'].parent.glob('demo_figures/*.png'))
+
+
+def test_default_demo_converges_at_tf_by_the_judge(default_demo):
+    j = default_demo['judged']
+    print(f"\ndefault demo (judge): e_p(t_f) {j['e_p_tf'] * 1e3:.5f} mm, e_Q(t_f) "
+          f"{j['e_q_tf']:.2e}, max after {j['e_p_max_after'] * 1e3:.5f} mm / "
+          f"{j['e_q_max_after']:.2e}")
+    assert j['e_p_tf'] < DEFAULT_TF['e_p'] and j['e_q_tf'] < DEFAULT_TF['e_q']
+    assert j['e_p_max_after'] < DEFAULT_AFTER['e_p']
+    assert j['e_q_max_after'] < DEFAULT_AFTER['e_q']
+    # not trivially: the reach starts far from the goal
+    assert j['e_p'][0] > 0.5
+
+
+def test_default_demo_controller_report_agrees_with_the_judge(default_demo):
+    """The controller's /ptc/task_error and demo.json equal the judge's figures; every state
+    from t_i on was answered with a diagnostic."""
+    j, m = default_demo['judged'], default_demo['metrics']
+    rows = j['ctl_rows']
+    after_ti = int((j['t'] >= j['t_i']).sum())
+    assert len(rows) >= after_ti - 2, (len(rows), after_ti)
+    assert np.abs(j['e_p'][rows] - j['ctl_e_p']).max() < AGREE
+    assert np.abs(j['e_q'][rows] - j['ctl_e_q']).max() < AGREE
+    assert m['e_p_tf_m'] == pytest.approx(j['e_p_tf'], abs=AGREE)
+    assert m['e_Q_tf'] == pytest.approx(j['e_q_tf'], abs=AGREE)
+    assert m['goal_e_p_tf_m'] == pytest.approx(j['e_p_tf'], abs=AGREE)
+
+
+def test_default_demo_crosses_arm_joint_2_limit_as_the_readme_says(default_demo):
+    """Documents today's measured defect (README: "arm_joint_2 crosses its hard limit by
+    about 0.05 rad"; issue 13 will change it, and then this test with it) and the other
+    figures the README states for the default run."""
+    j, m = default_demo['judged'], default_demo['metrics']
+    crossing = j['crossing']
+    arm_speed = float(np.abs(j['qd'][:, 3:8]).max())
+    print(f"\ndefault demo: hard-limit crossing {crossing}, peak arm speed {arm_speed:.2f} "
+          f"rad/s, peak applied torque {np.abs(j['applied']).max():.2f} N m")
+    assert J2_CROSSING_BAND[0] <= crossing['arm_joint_2'] <= J2_CROSSING_BAND[1]
+    assert all(v == 0.0 for k, v in crossing.items() if k != 'arm_joint_2')
+    assert m['hard_limit_crossed'] is True
+    assert m['hard_limit_crossing_rad'][1] == pytest.approx(crossing['arm_joint_2'], abs=1e-12)
+    assert ARM_SPEED_BAND[0] <= arm_speed <= ARM_SPEED_BAND[1]
+    assert np.abs(j['applied']).max() <= 20.0          # within the actuator limit
+
+
+def test_demo_case1_converges_at_tf_by_the_judge(case1_demo):
+    j, m = case1_demo['judged'], case1_demo['metrics']
+    print(f"\ncase 1 (judge): e_p(t_f) {j['e_p_tf'] * 1e3:.5f} mm, e_Q(t_f) {j['e_q_tf']:.2e}"
+          f", max after {j['e_p_max_after'] * 1e3:.5f} mm / {j['e_q_max_after']:.2e}, "
+          f"crossing {j['crossing']}")
+    assert j['e_p_tf'] < CASE1_TF['e_p'] and j['e_q_tf'] < CASE1_TF['e_q']
+    assert j['e_p_max_after'] < CASE1_AFTER['e_p'] and j['e_q_max_after'] < CASE1_AFTER['e_q']
+    assert not any(j['crossing'].values())          # README table: no hard limit crossed
+    assert m['e_p_tf_m'] == pytest.approx(j['e_p_tf'], abs=AGREE)
+    assert np.abs(j['e_p'][j['ctl_rows']] - j['ctl_e_p']).max() < AGREE
+    assert list(case1_demo['out'].parent.glob('case1_figures/*.png'))
 
 
 def start_pair(children, probe, case=1, extra_sim=(), extra_ctl=()):
@@ -48,19 +173,6 @@ def send_goal(probe, p, q):
     pub.publish(fill_pose(PoseStamped(), 0.0, p, q))
 
 
-def test_demo_case1_converges_at_tf_from_recording(tmp_path):
-    out = tmp_path / 'case1.mcap'
-    run = subprocess.run([PTC, 'demo', '--case', '1', '--gains', 'paper', '--out', str(out)],
-                         capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stdout + run.stderr
-    metrics = json.loads(out.with_suffix('.json').read_text())
-    assert metrics['e_p_tf_m'] < BOUND_P, metrics
-    assert metrics['e_Q_tf'] < BOUND_Q, metrics
-    assert metrics['e_p_max_after_m'] < BOUND_P and metrics['e_Q_max_after'] < BOUND_Q
-    assert 'error at t_f' in run.stdout
-    assert list((tmp_path / 'case1_figures').glob('*.png')), 'demo wrote no figures'
-
-
 def test_second_goal_mid_motion_restarts_window(children, probe):
     from ptc_controller.core import cases
     start_pair(children, probe, case=1)
@@ -75,8 +187,13 @@ def test_second_goal_mid_motion_restarts_window(children, probe):
                           'second window')
     assert t_i2 >= t_i1 + 2.0 and t_f2 == pytest.approx(t_i2 + 4.0)
     wait_for(lambda: sim_time(probe) >= t_f2 + 0.01, 300, 'second t_f')
-    e_p, e_q = errors(probe)
-    assert e_p < BOUND_P and e_q < BOUND_Q, (e_p, e_q)
+    state, e_ctl = probe.latest(T.JOINT_STATES.name), errors(probe)
+    (e_p,), (e_q,) = judge().errors(list(state.name), [list(state.position)], p2, q_goal)
+    print(f'\nsecond goal (judge, t={stamp(state):.3f} s, t_f={t_f2:.3f} s): e_p '
+          f'{e_p * 1e3:.5f} mm, e_Q {e_q:.2e}; controller {e_ctl[0] * 1e3:.5f} mm')
+    assert e_p < SECOND_GOAL['e_p'] and e_q < SECOND_GOAL['e_q'], (e_p, e_q)
+    # the controller's report, a few ms apart at most, while holding: the same figure
+    assert abs(e_ctl[0] - e_p) < 1e-5 and abs(e_ctl[1] - e_q) < 1e-5
 
 
 def test_sim_brakes_when_controller_is_killed(children, probe):
@@ -92,16 +209,15 @@ def test_sim_brakes_when_controller_is_killed(children, probe):
 
 def test_goal_command_exits_zero_once_delivered(children, probe):
     start_pair(children, probe, case=1)
-    run = subprocess.run([PTC, 'goal', '1', '2', '0.3', '0.7071', '0', '0.7071', '0'],
-                         capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0, run.stderr
+    code, _, err = run_cli([PTC, 'goal', '1', '2', '0.3', '0.7071', '0', '0.7071', '0'], 60)
+    assert code == 0, err
     wait_for(lambda: window(probe), 30, 'the goal to open a window')
 
 
 def test_goal_command_fails_without_subscriber():
-    run = subprocess.run([PTC, 'goal', '1', '2', '0.3', '1', '0', '0', '0', '--timeout', '1'],
-                         capture_output=True, text=True, timeout=60)
-    assert run.returncode != 0 and 'no subscriber' in run.stderr
+    code, _, err = run_cli([PTC, 'goal', '1', '2', '0.3', '1', '0', '0', '0', '--timeout', '1'],
+                           60)
+    assert code != 0 and 'no subscriber' in err
 
 
 def test_nodes_exit_zero_on_sigterm(children, probe):
