@@ -216,16 +216,18 @@ def end_group(proc, grace=20.0):
     return proc.returncode
 
 
-def run_cli(args, timeout, env=None):
-    """Run a command in its own session; (returncode, stdout, stderr). On TimeoutExpired the
-    process group is ended (end_group) before the error propagates."""
+def run_cli(args, timeout, env=None, grace=60.0):
+    """Run a command in its own session; (returncode, stdout, stderr). On TimeoutExpired (or
+    any other way out) the process group is ended (end_group: SIGTERM, which ``ptc demo``
+    answers by stopping its nodes, then SIGKILL after ``grace`` s) before the error
+    propagates."""
     proc = subprocess.Popen([str(a) for a in args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
     try:
         out, err = proc.communicate(timeout=timeout)
     except BaseException:
-        end_group(proc)
+        end_group(proc, grace)
         proc.communicate()
         raise
     return proc.returncode, out, err

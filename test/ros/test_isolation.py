@@ -102,3 +102,25 @@ def test_demo_stopped_by_sigterm_stops_its_three_nodes(tmp_path):
     assert not left, (left, names, proc.returncode, err[-3000:])
     assert sorted(n[0] for n in names.values() if n) == ['controller', 'record', 'sim'], names
     assert proc.returncode == 130 and 'every node stopped' in err, (proc.returncode, err)
+
+
+def test_stack_stop_stops_every_child_even_if_one_stop_fails(tmp_path):
+    """One failing stop must not leave the other nodes running; the error still surfaces."""
+    from ptc_controller.tools.stack import Scenario, Stack
+    stopped = []
+
+    class FakeChild:
+        def __init__(self, name, fails=False):
+            self.name, self.fails = name, fails
+
+        def stop(self):
+            stopped.append(self.name)
+            if self.fails:
+                raise OSError(f'{self.name}: cannot stop')
+            return 0
+    stack = Stack(Scenario(case=1, out=tmp_path / 'x.mcap'))
+    stack.children = {'recorder': FakeChild('recorder'), 'sim': FakeChild('sim', fails=True),
+                      'controller': FakeChild('controller')}
+    with pytest.raises(OSError, match='sim: cannot stop'):
+        stack.stop(order=('controller', 'sim', 'recorder'))
+    assert stopped == ['controller', 'sim', 'recorder']
