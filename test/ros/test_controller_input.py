@@ -69,19 +69,22 @@ def test_controller_rejects_bad_states_and_goals(children, probe):
 
     sent = {}
 
-    def publish_bad(msg, t, words, n=30):
+    def publish_bad(msg, t, words, n=30, repeat=True):
         """Bursts of one bad state until its reason is in the log (a condition, not a count:
         two reasons of one kind share a 2 s wall throttle, so a reason may be logged only on a
         later burst; a controller answering only the newest state of a backlog may skip the
-        rest of a burst)."""
+        rest of a burst). ``repeat=False``: one burst only (a backwards stamp repeated after
+        0.5 s without a valid state is a simulator restart, not jitter)."""
         bad_stamps.append(round(t, 6))
 
         def burst():
             for _ in range(n):
                 pub_state.publish(msg)
             sent[words] = sent.get(words, 0) + n
-        wait_for(lambda: burst() or lines(ctl, words), 30, f'"{words}" in the log',
-                 interval=0.25, alive=[ctl])
+        if not repeat:
+            burst()
+        wait_for(lambda: (repeat and burst()) or lines(ctl, words), 30,
+                 f'"{words}" in the log', interval=0.25, alive=[ctl])
 
     wait_for(lambda: valid() or probe.count(T.COMMANDS.name) > 0, 60, 'the first command',
              interval=0.05, alive=[ctl])
@@ -102,7 +105,7 @@ def test_controller_rejects_bad_states_and_goals(children, probe):
     }
     for words, make in bad.items():
         t = clock[0] + odd - (0.0106 if words == 'went backwards' else 0.0)
-        publish_bad(make(clock[0] + odd), t, words)
+        publish_bad(make(clock[0] + odd), t, words, repeat=words != 'went backwards')
         marker()
     # stale: /clock runs 50 ms ahead of the last valid state
     msg = Clock()
@@ -133,7 +136,8 @@ def test_controller_rejects_bad_states_and_goals(children, probe):
     elapsed = time.monotonic() - t_start
 
     got = answered()
-    assert not got & set(bad_stamps)                      # no command for a bad state
+    assert not lines(ctl, 'simulator restarted'), ctl.tail(20)   # jitter stayed jitter
+    assert not got & set(bad_stamps), got & set(bad_stamps)   # no command for a bad state
     assert set(markers) <= got        # answered (a burst may be answered by its newest)
     assert probe.count(T.COMMANDS.name) <= len(valid_stamps)
     cmds = np.array([m.data for m in probe.received(T.COMMANDS.name)])
