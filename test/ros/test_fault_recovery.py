@@ -78,6 +78,9 @@ def test_controller_killed_mid_motion_then_restarted(children, probe, tmp_path):
     for topic in (T.JOINT_STATES, T.TASK_ERROR, T.WINDOW):   # the new controller's too
         wait_for(lambda: stamp(probe.latest(topic.name)) >= t_resume + 0.5, 120,
                  f'0.5 s of holding on {topic.name}', alive=[sim, ctl2])
+    # the new controller's latest report, from the probe (the recorder may match the new
+    # controller's publishers later than the probe did)
+    e_msg, w_msg = probe.latest(T.TASK_ERROR.name), probe.latest(T.WINDOW.name)
     assert ctl2.stop() == 0 and sim.stop() == 0 and rec.stop() == 0
 
     from ptc_msgs_py.bag import read_topics
@@ -119,14 +122,12 @@ def test_controller_killed_mid_motion_then_restarted(children, probe, tmp_path):
     assert t_c - t_b <= DT + 1e-6
     jump = np.abs(applied[t_c] - applied[t_b]).max()
     held = np.array([e for t, e in applied.items() if t_resume < t <= t_resume + 0.5])
-    hold = (t_js > t_resume) & (t_js <= t_resume + 0.5 + 1e-9)
-    q_end = q[np.flatnonzero(hold)[-1]]
-    errors = {round(stamp(m), 6): np.array(m.position)
-              for _, _, m in rec_topics[T.TASK_ERROR.name]}
-    e = errors[max(t for t in errors if t <= t_resume + 0.5 + 1e-9)]
-    windows = [m for _, _, m in rec_topics[T.WINDOW.name] if stamp(m) > t_resume]
+    hold = t_js > t_resume
+    q_end = q[np.flatnonzero(t_js <= stamp(e_msg) + 1e-9)[-1]]     # the state e_msg answers
+    e = np.array(e_msg.position)
+    assert stamp(e_msg) >= t_resume + 0.5 and stamp(w_msg) >= t_resume + 0.5
     print(f'restart at t={t_resume:.3f} s: first command - brake torque {jump:.4f} N m, then '
-          f'max |tau| {np.abs(held).max():.2f} N m; pose drift after 0.5 s '
+          f'max |tau| {np.abs(held).max():.2f} N m; pose drift at t={stamp(e_msg):.3f} s '
           f'{np.abs(q_end - q_rest).max():.1e} rad, |e_p| {np.linalg.norm(e[:3]):.1e} m')
     # README: <= 0.5 N m, measured 0.001 N m (these runs 0.000-0.0023: it depends on when
     # the new controller's first state comes): allowed ~10x the largest measurement
@@ -135,7 +136,7 @@ def test_controller_killed_mid_motion_then_restarted(children, probe, tmp_path):
     # holds the pose found: measured drift 1.1e-6 rad, |e_p| 5.6e-7 m after 0.5 s (in-process
     # ~1e-6: test_robustness); allowed 100x for the lockstep's answer lag on a loaded machine
     assert np.abs(q_end - q_rest).max() < 1e-4 and np.linalg.norm(e[:3]) < 1e-4
-    assert windows and not any(math.isfinite(m.position[0]) for m in windows)  # no old window
+    assert not math.isfinite(w_msg.position[0])                 # no old window
 
 
 def test_sim_restarted_controller_resumes(children, probe):
