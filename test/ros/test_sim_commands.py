@@ -147,8 +147,9 @@ def test_realtime_sim_holds_its_pose_before_the_first_command(children, probe):
     probe.subscribe(T.SIM_STATUS, keep='last')
     sim = children.start([PTC, 'sim', '--realtime', '--case', '1'], 'sim_rt')
     probe.wait_for_messages(T.JOINT_STATES.name, 1, 90, alive=[sim])
-    wait_for(lambda: stamp(probe.latest(T.JOINT_STATES.name)) >= 2.0, 120,
-             '2 s of sim time', alive=[sim])
+    wait_for(lambda: stamp(probe.latest(T.JOINT_STATES.name)) >= 2.0 and
+             (m := probe.latest(T.SIM_STATUS.name)) and stamp(m) >= 1.0, 120,
+             '2 s of sim time (and a status from the second half)', alive=[sim])
     states = probe.received(T.JOINT_STATES.name)
     q0 = cases.start(1)[0]
     q = np.array([m.position[:8] for m in states])
