@@ -42,6 +42,17 @@ def lines(child, words):
     return [ln for ln in log.splitlines() if words in ln]
 
 
+THROTTLE = 2.0      # s, the nodes' LOG_THROTTLE (wall time)
+
+
+def assert_throttled(child, words, sent, elapsed):
+    """The reason is logged, at most once per throttle period over the test's whole wall
+    span ``elapsed`` (an upper bound that holds however slow the machine is: a slower run
+    only loosens it), and fewer times than it was ``sent``."""
+    n = len(lines(child, words))
+    assert 1 <= n <= 1 + elapsed / THROTTLE and n < sent, (words, n, sent, child.tail(40))
+
+
 def gravity_command(q):
     from ptc_controller.core import actuation
     from ptc_controller.core.model import RobotModel

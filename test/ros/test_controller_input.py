@@ -11,7 +11,7 @@ from geometry_msgs.msg import PoseStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from node_support import joint_state, lines, stamp
+from node_support import assert_throttled, joint_state, lines, stamp
 from rosutil import PTC, wait_for
 from ptc_controller.core import cases
 from ptc_controller.core.robot import JOINT_NAMES
@@ -20,15 +20,7 @@ from ptc_msgs_py.conversions import fill_pose, named_vector, sec_to_stamp
 
 DT = 0.002
 LIMIT = 20.0
-THROTTLE = 2.0      # s, the nodes' LOG_THROTTLE
 CONTROLLER = [PTC, 'controller', '--gains', 'paper', '--model-scale', '1.0']
-
-
-def assert_throttled(child, words, sent, elapsed):
-    """The reason is logged, at most once per throttle period over the test's whole wall
-    span (an upper bound that holds however slow the machine is), fewer times than sent."""
-    n = len(lines(child, words))
-    assert 1 <= n <= 1 + elapsed / THROTTLE and n < sent, (words, n, sent, child.tail(40))
 
 
 # ------------------------------------------------------------------ controller input

@@ -9,24 +9,16 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from node_support import arm_margins, gravity_command, lines, stamp
+from node_support import assert_throttled, arm_margins, gravity_command, lines, stamp
 from rosutil import PTC, wait_for
 from ptc_controller.core import cases
 from ptc_msgs_py import topics as T
 
 DT = 0.002
 LIMIT = 20.0
-THROTTLE = 2.0      # s, the nodes' LOG_THROTTLE
 # The hold before the first command: measured drift 5e-19 rad and |qd| 4e-15 after 2 s; an
 # unheld arm sags by tenths of a radian. Bound = the README's "at rest" figure (|qd| ~ 1e-6).
 HOLD_DRIFT_RAD, HOLD_SPEED = 1e-6, 1e-6
-
-
-def assert_throttled(child, words, sent, elapsed):
-    """The reason is logged, at most once per throttle period over the test's whole wall
-    span (an upper bound that holds however slow the machine is), fewer times than sent."""
-    n = len(lines(child, words))
-    assert 1 <= n <= 1 + elapsed / THROTTLE and n < sent, (words, n, sent, child.tail(40))
 
 
 # ------------------------------------------------------------------ simulator input
