@@ -126,26 +126,48 @@ class Child:
 
     def stop(self, sig=signal.SIGINT, timeout: float = 15.0) -> int:
         """End this child by its pid; SIGKILL its group if it hangs, and whatever is left in
-        its group once it has exited (a grandchild must not outlive it)."""
+        its group once it has exited (a grandchild must not outlive it).
+
+        The group is signalled only while the leader is not yet reaped (running, or a
+        zombie): until then its pid, hence the group id, cannot be reused by an unrelated
+        process (pid_max may be as small as 32768). A child already reaped elsewhere (by
+        ``alive()``) is left alone; the test session guard catches a grandchild of it."""
         try:
-            if self.alive():
-                os.kill(self.pid, sig)
-                try:
-                    self.proc.wait(timeout)
-                except subprocess.TimeoutExpired:
-                    self._kill_group()
-                    self.proc.wait(5)
-            self._kill_group()
+            if self.proc.returncode is None:
+                exited = wait_unreaped(self.pid, 0.0)
+                if not exited:
+                    os.kill(self.pid, sig)
+                    exited = wait_unreaped(self.pid, timeout)
+                kill_group(self.pid)   # hung, or a zombie: the group id is still this child's
+                self.proc.wait(5 if exited else 10)
         finally:
             if not self._log.closed:
                 self._log.close()
         return self.proc.returncode
 
-    def _kill_group(self):
+
+def wait_unreaped(pid: int, timeout: float) -> bool:
+    """Wait up to ``timeout`` s for child ``pid`` to exit *without reaping it* (waitid
+    WNOWAIT), so its pid and process group id stay reserved; True once it has exited (or
+    was reaped already)."""
+    deadline = time.monotonic() + timeout
+    while True:
         try:
-            os.killpg(self.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):  # the group is empty: nothing left
-            pass
+            if os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None:
+                return True
+        except ChildProcessError:   # not our child any more: reaped already
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+
+
+def kill_group(pgid: int) -> None:
+    """SIGKILL a process group; nothing if it is empty."""
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
 
 
 class TopicProbe:

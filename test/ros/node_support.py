@@ -207,23 +207,20 @@ def judge_recording(path, goal, after_s=2.0):
 # ------------------------------------------------------------------ child processes
 def end_group(proc, grace=20.0):
     """End ``proc`` (started with start_new_session=True) by its process group: SIGTERM to
-    the group, then SIGKILL to the group if it has not exited after ``grace`` s. Safe to call
-    on a process that has exited (its group may still hold children)."""
-    for sig, wait in ((signal.SIGTERM, grace), (signal.SIGKILL, 10.0)):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            pass
-        try:
-            proc.wait(wait)
-            if sig == signal.SIGTERM:
-                try:    # the leader has gone: anything left in its group is killed
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-            return proc.returncode
-        except subprocess.TimeoutExpired:
-            continue
+    the group, then SIGKILL to the group if the leader has not exited after ``grace`` s, and
+    SIGKILL to whatever is left in the group once it has. The group is signalled only while
+    the leader is unreaped (its id cannot be reused meanwhile); a leader reaped already is
+    left alone."""
+    from ptc_controller.tools.launcher import kill_group, wait_unreaped
+    if proc.returncode is None:
+        if not wait_unreaped(proc.pid, 0.0):
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            wait_unreaped(proc.pid, grace)
+        kill_group(proc.pid)
+        proc.wait(10)
     return proc.returncode
 
 

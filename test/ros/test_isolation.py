@@ -123,3 +123,19 @@ def test_stack_stop_stops_every_child_even_if_one_stop_fails(tmp_path):
     with pytest.raises(OSError, match='sim: cannot stop'):
         stack.stop(order=('controller', 'sim', 'recorder'))
     assert stopped == ['controller', 'sim', 'recorder']
+
+
+def test_child_stop_ends_what_is_left_in_its_group(tmp_path):
+    """A child that exits on SIGINT but leaves a grandchild behind: stop() ends the
+    grandchild too (by the group, while the leader is an unreaped zombie)."""
+    from ptc_controller.tools.launcher import Child
+    child = Child([sys.executable, '-c', 'import subprocess, time; '
+                   'subprocess.Popen(["sleep", "600"]); print("up", flush=True); '
+                   'time.sleep(600)'], tmp_path / 'child.log', name='leaky')
+    try:
+        wait_for(lambda: 'up' in child.log() and children_of(child.pid), 60, 'the grandchild')
+        (grandchild,) = children_of(child.pid)
+        child.stop()                              # SIGINT: the leader exits, sleep stays
+    finally:
+        child.stop()
+    wait_for(lambda: not pid_exists(grandchild), 10, 'the grandchild to be gone')
