@@ -5,6 +5,7 @@ discovery limited to localhost, every child in its own process group and ended b
 pid (SIGINT, wait, SIGKILL of the group only if it hangs), and waits on conditions with
 timeouts instead of sleeps.
 """
+import fcntl
 import os
 import random
 import signal
@@ -20,9 +21,43 @@ from ptc_msgs_py.topics import message_class, qos
 PTC = str(Path(sys.prefix) / 'bin' / 'ptc')  # the installed command, as users run it
 
 
+DOMAIN_IDS = range(1, 101)
+LOCK_PATTERN = '/tmp/ptc-ros-domain-{}.lock'
+_domain_locks = {}  # domain id -> open lock file, held for this process's lifetime
+
+
 def choose_domain_id() -> int:
-    """A domain id for this run: random in 1..100, seeded by pid and time."""
-    return random.Random(os.getpid() * 1_000_003 + time.time_ns()).randint(1, 100)
+    """A domain id for this run, free on this host: starting at a random id in 1..100 (seeded
+    by pid and time), the first whose lock file ``/tmp/ptc-ros-domain-<N>.lock`` this process
+    can lock exclusively (``fcntl.flock``, non-blocking). The lock is held until the process
+    exits (the kernel drops it then, also after SIGKILL), so concurrent runs on one host never
+    share a domain; a process that calls this twice gets two different ids.
+    RuntimeError if all 100 are taken."""
+    ids = list(DOMAIN_IDS)
+    first = random.Random(os.getpid() * 1_000_003 + time.time_ns()).randrange(len(ids))
+    for n in ids[first:] + ids[:first]:
+        if n in _domain_locks:
+            continue
+        try:
+            f = open(LOCK_PATTERN.format(n), 'a')
+        except OSError:  # e.g. another user's file we may not open: taken
+            continue
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _domain_locks[n] = f
+        return n
+    raise RuntimeError(f'no free ROS domain id in {ids[0]}..{ids[-1]} on this host '
+                       f'(all {LOCK_PATTERN.format("N")} locked)')
+
+
+def release_domain_id(domain_id: int) -> None:
+    """Give a domain id chosen by this process back (its nodes must be gone)."""
+    f = _domain_locks.pop(domain_id, None)
+    if f is not None:
+        f.close()
 
 
 def isolate_environment(domain_id: int) -> None:
@@ -90,17 +125,49 @@ class Child:
             os.kill(self.pid, sig)
 
     def stop(self, sig=signal.SIGINT, timeout: float = 15.0) -> int:
-        """End this child by its pid; SIGKILL its group only if it hangs."""
-        if self.alive():
-            os.kill(self.pid, sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        if not self._log.closed:
-            self._log.close()
+        """End this child by its pid; SIGKILL its group if it hangs, and whatever is left in
+        its group once it has exited (a grandchild must not outlive it).
+
+        The group is signalled only while the leader is not yet reaped (running, or a
+        zombie): until then its pid, hence the group id, cannot be reused by an unrelated
+        process (pid_max may be as small as 32768). A child already reaped elsewhere (by
+        ``alive()``) is left alone; the test session guard catches a grandchild of it."""
+        try:
+            if self.proc.returncode is None:
+                exited = wait_unreaped(self.pid, 0.0)
+                if not exited:
+                    os.kill(self.pid, sig)
+                    exited = wait_unreaped(self.pid, timeout)
+                kill_group(self.pid)   # hung, or a zombie: the group id is still this child's
+                self.proc.wait(5 if exited else 10)
+        finally:
+            if not self._log.closed:
+                self._log.close()
         return self.proc.returncode
+
+
+def wait_unreaped(pid: int, timeout: float) -> bool:
+    """Wait up to ``timeout`` s for child ``pid`` to exit *without reaping it* (waitid
+    WNOWAIT), so its pid and process group id stay reserved; True once it has exited (or
+    was reaped already)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            if os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None:
+                return True
+        except ChildProcessError:   # not our child any more: reaped already
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+
+
+def kill_group(pgid: int) -> None:
+    """SIGKILL a process group; nothing if it is empty."""
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
 
 
 class TopicProbe:
@@ -113,9 +180,12 @@ class TopicProbe:
     def __init__(self, name='ptc_probe'):
         import rclpy  # deferred: rclpy, only for the tools that watch topics
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
         self._rclpy = rclpy
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        # no rclpy signal handlers: the process that owns the probe (ptc demo, a test run)
+        # handles SIGINT / SIGTERM itself and closes the probe on its way out
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
