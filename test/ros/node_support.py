@@ -15,23 +15,16 @@ import subprocess
 import xml.etree.ElementTree as ET
 
 import numpy as np
-from sensor_msgs.msg import JointState
 
 from ptc_controller.core import paths
 from ptc_controller.core.robot import JOINT_NAMES
-from ptc_msgs_py.conversions import named_vector, stamp_to_sec
+from ptc_msgs_py.conversions import stamp_to_sec
 
 ARM = tuple(f'arm_joint_{i}' for i in range(1, 6))
 EE_LINK = 'end_effector'
 
 
 # ------------------------------------------------------------------ messages and logs
-def joint_state(t, q, qd=None, names=JOINT_NAMES):
-    return named_vector(JointState(), t, names=list(names), position=q,
-                        velocity=np.zeros(len(q)) if qd is None else qd,
-                        effort=np.zeros(len(q)))
-
-
 def stamp(msg):
     return stamp_to_sec(msg.header.stamp)
 
@@ -51,12 +44,6 @@ def assert_throttled(child, words, sent, elapsed):
     only loosens it), and fewer times than it was ``sent``."""
     n = len(lines(child, words))
     assert 1 <= n <= 1 + elapsed / THROTTLE and n < sent, (words, n, sent, child.tail(40))
-
-
-def gravity_command(q):
-    from ptc_controller.core import actuation
-    from ptc_controller.core.model import RobotModel
-    return actuation.actuators_from_generalized(float(q[2]), RobotModel().gravity(q))
 
 
 # ------------------------------------------------------------------ the independent judge

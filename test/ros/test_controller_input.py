@@ -11,7 +11,8 @@ from geometry_msgs.msg import PoseStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from node_support import assert_throttled, joint_state, lines, stamp
+from node_support import assert_throttled, lines, stamp
+from support import joint_state
 from rosutil import PTC, wait_for
 from ptc_controller.core import cases
 from ptc_controller.core.robot import JOINT_NAMES

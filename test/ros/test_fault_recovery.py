@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 
-from node_support import arm_margins, joint_state, lines, stamp
+from node_support import arm_margins, lines, stamp
+from support import joint_state
 from rosutil import PTC, wait_for
 from ptc_controller.core import cases
 from ptc_controller.core.robot import JOINT_NAMES

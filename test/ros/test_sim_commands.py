@@ -9,7 +9,8 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from node_support import assert_throttled, arm_margins, gravity_command, lines, stamp
+from node_support import assert_throttled, arm_margins, lines, stamp
+from support import gravity_command
 from rosutil import PTC, wait_for
 from ptc_controller.core import cases
 from ptc_msgs_py import topics as T
