@@ -50,10 +50,9 @@ def test_demo_children_see_only_localhost(monkeypatch, tmp_path):
 def test_domain_ids_are_locked_per_process(monkeypatch):
     """Two holders get different ids: twice in this process, and against another process."""
     from ptc_controller.tools import launcher as launch
-    import conftest
     a, b = launch.choose_domain_id(), launch.choose_domain_id()
     try:
-        assert len({a, b, conftest.DOMAIN_ID}) == 3       # the run's own id is held too
+        assert len({a, b, int(os.environ["ROS_DOMAIN_ID"])}) == 3       # the run's own id is held too
     finally:
         launch.release_domain_id(a)
         launch.release_domain_id(b)
@@ -63,7 +62,7 @@ def test_domain_ids_are_locked_per_process(monkeypatch):
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
         held = int(holder.stdout.readline())
-        free = next(n for n in range(1, 101) if n not in (held, conftest.DOMAIN_ID))
+        free = next(n for n in range(1, 101) if n not in (held, int(os.environ["ROS_DOMAIN_ID"])))
         monkeypatch.setattr(launch, 'DOMAIN_IDS', [held])
         with pytest.raises(RuntimeError, match='no free ROS domain id'):
             launch.choose_domain_id()
