@@ -101,6 +101,13 @@ def test_far_goal_forced_into_the_core_keeps_torques_bounded(messages):
     assert np.isfinite(r['commanded']).all() and np.abs(r['commanded']).max() <= CEILING
     assert np.abs(r['applied']).max() <= LIMIT + 1e-12
     assert np.isfinite(r['q']).all()
+    # README "Safety and bad input": commands up to ~116 N m, ~48 m/s asked of the base,
+    # arm_joint_1 ~4.8 rad and arm_joint_4 ~0.27 rad past their limits (deterministic
+    # in-process run: measured 115.8 N m, 47.9 m/s, -4.804 / -0.269 rad); +-5 % bands.
+    assert 110.0 <= np.abs(r['commanded']).max() <= 122.0
+    assert 45.5 <= np.abs(r['qd']).max() <= 50.3
+    assert -5.05 <= margins[0] <= -4.55 and -0.285 <= margins[3] <= -0.255
+    assert (margins[[1, 2, 4]] > 0).all()
 
 
 def test_goals_at_100_hz_restart_the_window_without_instability(messages):
