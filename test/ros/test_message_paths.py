@@ -2,19 +2,17 @@
 thing, and the published command is PredefinedTimeController.step's torque bit for bit."""
 
 import numpy as np
-import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray
 
 from ptc_controller.core import cases
 from ptc_controller.core.controller import PredefinedTimeController
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.robot import PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_msgs_py.fastpath import MESSAGE_PATHS
 from support import (goal_msg, gravity_command, joint_state, make_controller_node, make_sim,
                      on_state)
 
-from support import CEILING, DT, LIMIT  # noqa: E402,F401
+from support import DT
 
 
 # ------------------------------------------------------------------ both message paths

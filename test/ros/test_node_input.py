@@ -14,15 +14,14 @@ from ptc_controller.core import cases
 from ptc_controller.core import gains as params
 from ptc_controller.core.controller import MAX_GOAL_DISTANCE, PredefinedTimeController
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.robot import JOINT_NAMES, PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
+from ptc_controller.core.robot import JOINT_NAMES
 from ptc_controller.node import controller_node as ctl_node
 from ptc_msgs_py import rosnode
 from ptc_msgs_py.conversions import named_vector
-from ptc_msgs_py.fastpath import MESSAGE_PATHS
 from support import (FakeClock, FakeLogger, clock, commands, goal_msg, gravity_command,
                      joint_state, make_controller_node, make_sim, on_state, one_line_per_kind)
 
-from support import CEILING, DT, LIMIT  # noqa: E402,F401
+from support import DT
 
 
 # ------------------------------------------------------------------ controller: state input

@@ -13,15 +13,13 @@ from ptc_controller.core import cases
 from ptc_controller.core import gains as params
 from ptc_controller.core.controller import PredefinedTimeController
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.robot import PERIOD_S, REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_msgs_py.conversions import command_from_msg
-from ptc_msgs_py.fastpath import MESSAGE_PATHS
 from ptc_sim.brake import HoldingBrake
 from ptc_sim.world import PaperDisturbance, World
 from support import (arm_margins, commands, goal_msg, gravity_command, joint_state,
                      make_controller_node, make_sim, on_state)
 
-from support import CEILING, DT, LIMIT  # noqa: E402,F401
+from support import CEILING, DT, LIMIT
 
 
 # ------------------------------------------------------------------ closed loops in PyBullet
