@@ -1,7 +1,8 @@
 """Every topic ptc uses: name, message type and QoS, in one table.
 
 QoS is reliable / volatile / depth 10 everywhere (what ``ros2 topic pub/echo`` use), except
-``/robot_description`` which is transient-local so late joiners get the URDF.
+``/robot_description`` (late joiners get the URDF) and ``/ptc/goal_configuration`` (latched
+per goal), which are transient-local, depth 1.
 Diagnostic vectors are ``sensor_msgs/JointState``: a stamped, named vector that Foxglove
 plots by name (``/ptc/task_error.position[3]``) and that needs no custom message package.
 """
@@ -37,6 +38,7 @@ COMPUTE_TIME = Topic('/ptc/compute_time', 'sensor_msgs/msg/JointState', doc='pos
 WINDOW = Topic('/ptc/window', 'sensor_msgs/msg/JointState', doc='names t_i, t_f, progress, active; TBG window status')
 EE_POSE = Topic('/ptc/ee_pose', 'geometry_msgs/msg/PoseStamped', doc='current end-effector pose (controller model FK)')
 ACTIVE_GOAL = Topic('/ptc/goal', 'geometry_msgs/msg/PoseStamped', doc='the goal the controller accepted')
+GOAL_CONFIGURATION = Topic('/ptc/goal_configuration', 'sensor_msgs/msg/JointState', transient_local=True, doc="goal-aware reach (--reach goal_aware): once per accepted plan; stamp = the goal's t_i, names = the 8 joints, position = q* (IK goal configuration)")
 # simulator diagnostics
 APPLIED_TORQUE = Topic('/ptc/applied_torque', 'sensor_msgs/msg/JointState', doc='effort = actuator torques applied after clamping; position = 1 where clamped this step')
 DISTURBANCE = Topic('/ptc/disturbance', 'geometry_msgs/msg/WrenchStamped', doc='external force applied at the end effector (world frame)')
@@ -44,7 +46,8 @@ SIM_STATUS = Topic('/ptc/sim_status', 'sensor_msgs/msg/JointState', doc='names b
 
 ALL = (JOINT_STATES, CLOCK, COMMANDS, GOAL, ROBOT_DESCRIPTION, MARKERS, TASK_ERROR,
        TASK_REFERENCE, SLIDING_SURFACE, TASK_INPUT, JOINT_LIMITS, GENERALIZED_TORQUE,
-       ACTUATOR_TORQUE, COMPUTE_TIME, WINDOW, EE_POSE, ACTIVE_GOAL, APPLIED_TORQUE,
+       ACTUATOR_TORQUE, COMPUTE_TIME, WINDOW, EE_POSE, ACTIVE_GOAL, GOAL_CONFIGURATION,
+       APPLIED_TORQUE,
        DISTURBANCE, SIM_STATUS)
 BY_NAME = {t.name: t for t in ALL}
 

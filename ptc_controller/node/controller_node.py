@@ -13,6 +13,14 @@ Safety rules (README "Safety and bad input"):
   wall seconds without a valid state, is a new simulator run: the controller resets and
   holds the pose it finds (a goal still pending is dropped);
 - a goal whose position is out of reach (PredefinedTimeController.goal_problem) is rejected;
+- ``--reach goal_aware`` (issue 13; default ``paper``: unchanged): a goal passing that check is
+  planned (IK q*, path, feasibility: ``controller.plan_goal``, 30-500 ms) on a worker thread
+  (node/goal_planner.py) from the state of the tick that saw it, while the loop keeps
+  holding/tracking the previous goal. The first state after the plan arrives starts the window
+  (t_i = its stamp) with the plan and publishes /ptc/goal_configuration (q*, stamp t_i,
+  latched); an 'unreachable' plan is rejected with its reason and the previous goal kept;
+  'buffer'/'singular'/infeasible plans are accepted with the plan's message as a warning. A
+  newer goal supersedes one still being planned;
 - a torque the simulator would reject (non-finite, or beyond core.robot.REJECT_FACTOR x
   --torque-limit)
   is never published: the command is withheld (the simulator brakes) and the controller
@@ -25,18 +33,21 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from ptc_controller.core.controller import PredefinedTimeController
+from ptc_controller.core.controller import REACH_MODES, PredefinedTimeController
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.diagnostics import Diagnostics
+from ptc_controller.node.goal_planner import GIL_SWITCH_S, GoalPlanner
 from ptc_controller.node.settings import load_settings
 from ptc_msgs_py import topics as T
-from ptc_msgs_py.conversions import InvalidMessage, fill_pose, goal_from_msg, stamp_to_sec
+from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
+                                     stamp_to_sec)
 from ptc_msgs_py.fastpath import message_path
 from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
@@ -73,6 +84,10 @@ def parse_args(argv):
                          f'{REJECT_FACTOR:g}x it is withheld, never published')
     ap.add_argument('--no-posture', action='store_true',
                     help="drop the null-space posture/damping level (the paper's two levels only)")
+    ap.add_argument('--reach', choices=REACH_MODES, default='paper',
+                    help="paper = the paper's reach (default); goal_aware = issue 13: each goal "
+                         'planned (IK goal configuration q*, joint path, feasibility) on a worker '
+                         'thread, q* published on /ptc/goal_configuration')
     ap.add_argument('--diagnostics-every', type=int, default=1,
                     help='publish diagnostics every N control ticks (default 1 = every tick)')
     add_loop_arguments(ap, 'cdr = pre-serialized command/diagnostics and a raw /joint_states '
@@ -121,6 +136,12 @@ class ControllerNode:
         self.withheld = 0
         self.restarts = 0
         self.stats = TickStats(stats, 'controller', STATS_SERIES) if stats else None
+        # goal-aware reach: plans off the control path (only then the extra topic and thread)
+        self.planner = self.pub_goal_configuration = None
+        if getattr(controller, 'reach', 'paper') == 'goal_aware':
+            self.pub_goal_configuration = node.create_publisher(
+                JointState, T.GOAL_CONFIGURATION.name, T.qos(T.GOAL_CONFIGURATION))
+            self.planner = GoalPlanner(controller)
 
     # ---- input -------------------------------------------------------------------------
     def on_clock(self, msg):
@@ -184,7 +205,9 @@ class ControllerNode:
     def run_step(self, t, q, qd):
         """Start a pending goal's window, step the controller; None if the step failed."""
         try:
-            if self.pending_goal is not None:
+            if self.planner is not None:
+                self.plan_or_start(t, q, qd)
+            elif self.pending_goal is not None:
                 self.start_window(t, q)
             return self.controller.step(t, q, qd)
         except Exception as exc:  # noqa: BLE001 - a callback must not raise: no command
@@ -234,6 +257,8 @@ class ControllerNode:
             f'holding the pose found{dropped}')
         self.controller.hold()
         self.pending_goal, self.clock_t = None, None
+        if self.planner is not None:
+            self.planner.cancel()
         return True
 
     def withhold(self, t, why, kind):
@@ -256,10 +281,51 @@ class ControllerNode:
             return
         t_f = self.controller.set_goal(t, position, quat)
         self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
-        self.node.get_logger().info(
-            f'goal accepted at t={t:.3f} s: p=({position[0]:.4f}, {position[1]:.4f}, '
-            f'{position[2]:.4f}) Q=({quat[0]:.4f}, {quat[1]:.4f}, {quat[2]:.4f}, '
-            f'{quat[3]:.4f}); window ends at t_f={t_f:.3f} s')
+        self.node.get_logger().info(self._accepted_line(t, position, quat, t_f))
+
+    @staticmethod
+    def _accepted_line(t, position, quat, t_f, note=''):
+        return (f'goal accepted at t={t:.3f} s: p=({position[0]:.4f}, {position[1]:.4f}, '
+                f'{position[2]:.4f}) Q=({quat[0]:.4f}, {quat[1]:.4f}, {quat[2]:.4f}, '
+                f'{quat[3]:.4f}); window ends at t_f={t_f:.3f} s{note}')
+
+    # ---- goal-aware reach (issue 13) ---------------------------------------------------
+    def plan_or_start(self, t, q, qd):
+        """Per tick, never blocking: hand a new goal to the planner (from this state), or
+        start the window of a plan that has arrived (t_i = t)."""
+        if self.pending_goal is not None:
+            position, quat, msg = self.pending_goal
+            self.pending_goal = None
+            problem = self.controller.goal_problem(position, q)
+            if problem is not None:
+                self.log.warn('goal:workspace', f'rejected goal: {problem}')
+            else:
+                self.planner.submit((position, quat), position, quat, q, qd)
+        done = self.planner.take()
+        if done is not None:
+            self.start_planned(t, *done)
+
+    def start_planned(self, t, job, plan, error):
+        position, quat = job
+        log = self.node.get_logger()
+        where = (f'p=({position[0]:.4f}, {position[1]:.4f}, {position[2]:.4f}) '
+                 f'Q=({quat[0]:.4f}, {quat[1]:.4f}, {quat[2]:.4f}, {quat[3]:.4f})')
+        if error is not None:
+            log.warning(f'goal {where} rejected: planning failed ({error!r}); keeping the '
+                        'previous goal')
+            return
+        if not plan.accepted:
+            log.warning(f'{plan.message}: {where}; keeping the previous goal')
+            return
+        t_f = self.controller.set_goal(t, position, quat, goal_configuration=plan)
+        self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
+        self.pub_goal_configuration.publish(named_vector(
+            JointState(), t, names=self.settings.joint_names, position=plan.q_star))
+        note = f' (planned in {plan.wall_s * 1e3:.0f} ms)'
+        if plan.verdict == 'ok' and plan.feasible:
+            log.info(self._accepted_line(t, position, quat, t_f, note))
+        else:
+            log.warning(f'{plan.message}: ' + self._accepted_line(t, position, quat, t_f, note))
 
 
 
@@ -269,7 +335,7 @@ def build_controller(args):
                              gains=args.gains, model_scale=args.model_scale, t_s=args.t_s)
     model = RobotModel(inertia_scale=settings.model_scale)
     controller = PredefinedTimeController(model, settings.gains, kind=settings.controller,
-                                          posture=not args.no_posture)
+                                          posture=not args.no_posture, reach=args.reach)
     return settings, controller
 
 
@@ -294,6 +360,8 @@ def main(argv=None) -> int:
         print(f'ptc controller: refusing to start: {exc}', file=sys.stderr)
         return 2
     rt_note = apply_scheduling(args)
+    if args.reach == 'goal_aware':   # the planner thread yields the GIL within a tick
+        sys.setswitchinterval(GIL_SWITCH_S)
     with ros_context('ptc_controller', args=['ptc_controller'] + ros_args,
                      parameter_overrides=[Parameter('use_sim_time', value=True)]) as node:
         ctl = ControllerNode(node, controller, settings, args.diagnostics_every, args.stats,
@@ -304,7 +372,7 @@ def main(argv=None) -> int:
         settle_before_loop(node.get_logger(), rt_note)
         g = settings.gains
         node.get_logger().info(
-            f'ptc controller: {settings.controller}, gains {settings.gains_name} '
+            f'ptc controller: {settings.controller}, reach {args.reach}, gains {settings.gains_name} '
             f'(t_s={g.t_s} s, k_fr={g.k_fr}, k1={g.k1}, k2={g.k2}), model scale '
             f'{settings.model_scale}; holding the start pose until a goal arrives')
         while not stop:
@@ -315,5 +383,7 @@ def main(argv=None) -> int:
         if ctl.stats is not None:
             ctl.stats.write(dict(ticks=ctl.ticks, rejected_states=ctl.rejected_states,
                                  diagnostics_every=ctl.every))
+        if ctl.planner is not None:
+            ctl.planner.close()
         executor.shutdown(timeout_sec=1.0)
     return 0
