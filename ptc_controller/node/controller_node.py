@@ -265,6 +265,8 @@ class ControllerNode:
         """No command for this state (the simulator brakes after its timeout); the
         controller drops to holding the pose of the next state, abandoning its goal."""
         self.withheld += 1
+        if self.planner is not None:       # a goal still being planned is abandoned too
+            self.planner.cancel()
         self.log.warn(f'withheld:{kind}', f'{why} at t={t:.3f} s: command withheld ({self.withheld} '
                       'so far; the simulator brakes); goal abandoned, holding the next pose')
         try:

@@ -110,6 +110,11 @@ def test_reachable_goal_is_planned_off_the_loop_then_started(reachable_goal):
     ticks, sent = feed.until_planned()
     # the loop never waited: every state fed while planning was answered with a command
     assert ticks >= 1 and sent == ticks + 1, (ticks, sent)
+    plan_s = ctl.controller.goal_plan.wall_s if ctl.controller.goal_plan else None
+    worst = max(feed.walls[6:])
+    print(f'planned in {plan_s * 1e3:.1f} ms over {ticks} ticks; worst on_state meanwhile '
+          f'{worst * 1e3:.2f} ms')
+    assert worst < plan_s                                # no tick waited for the plan
     t_i = feed.t                                         # the tick that took the plan
     assert t_i > t_seen and ctl.controller.window and ctl.controller.t_i == pytest.approx(t_i)
     msgs = fake.pubs[GOAL_CONFIGURATION].msgs
