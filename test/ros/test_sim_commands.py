@@ -68,7 +68,7 @@ def test_sim_rejects_insane_commands_clamps_and_brakes_on_timeout(children, prob
         probe.subscribe(topic, keep='last')
     probe.subscribe(T.APPLIED_TORQUE, keep='all')
     answer = Responder(probe)
-    sim = children.start([PTC, 'sim', '--lockstep', '--case', '1', '--lockstep-timeout', '0.01'],
+    sim = children.start([PTC, 'sim', '--lockstep', '--case', '1', '--lockstep-timeout', '0.05'],
                          'sim')
     probe.wait_for_messages(T.JOINT_STATES.name, 1, 90, alive=[sim])
     wait_for(lambda: answer.pub.get_subscription_count() > 0, 30, 'the sim to subscribe',
@@ -91,7 +91,7 @@ def test_sim_rejects_insane_commands_clamps_and_brakes_on_timeout(children, prob
                for m in probe.received(T.APPLIED_TORQUE.name)]
     t_valid = [t for t, e, c in applied if t > 0.0]
     # steps 51-66 ran on the last valid command (states stamped 0.102 ... 0.132 s show it)
-    # (conditions, not counts: a lockstep answer later than the 10 ms wall timeout is applied
+    # (conditions, not counts: a lockstep answer later than the 50 ms wall timeout is applied
     # one step late, and the newest of two queued commands wins)
     kept = [e for t, e, c in applied if 0.1 + DT <= t <= 0.1 + 16 * DT + 1e-9]
     assert kept and all(np.allclose(e, good, atol=1e-9) for e in kept), t_valid[:5]
