@@ -45,6 +45,11 @@ def named_vector(msg, t, names=None, position=None, velocity=None, effort=None):
     sec_to_stamp(t, msg.header.stamp)
     if names is not None:
         msg.name = list(names)
+    return fill_arrays(msg, position, velocity, effort)
+
+
+def fill_arrays(msg, position=None, velocity=None, effort=None):
+    """Set the given position/velocity/effort arrays of a JointState (None: leave as is)."""
     if position is not None:
         msg.position = doubles(position)
     if velocity is not None:

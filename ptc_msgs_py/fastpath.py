@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ptc_msgs_py.conversions import STAMP_LABEL, JointStateReader, doubles
+from ptc_msgs_py.conversions import STAMP_LABEL, JointStateReader, doubles, fill_arrays
 
 MESSAGE_PATHS = ('cdr', 'rclpy')
 _NS = 1_000_000_000
@@ -279,15 +279,8 @@ class _MsgVector(_Writer):
         self.msg.name = list(names)
 
     def fill(self, ns, position=None, velocity=None, effort=None):
-        msg = self.msg
-        _set_stamp(msg.header.stamp, ns)
-        if position is not None:
-            msg.position = doubles(position)
-        if velocity is not None:
-            msg.velocity = doubles(velocity)
-        if effort is not None:
-            msg.effort = doubles(effort)
-        return msg
+        _set_stamp(self.msg.header.stamp, ns)
+        return fill_arrays(self.msg, position, velocity, effort)
 
 
 class _CdrClock(_Writer):
