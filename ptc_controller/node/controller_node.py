@@ -274,13 +274,22 @@ class ControllerNode:
         except Exception as exc:  # noqa: BLE001
             self.log.warn('hold', f'controller hold() failed: {exc!r}')
 
-    def start_window(self, t, q):
-        position, quat, msg = self.pending_goal
+    def take_pending_goal(self, q):
+        """The pending goal's (position, quat) if it is plausible from ``q``, else None
+        (rejected with its reason); the goal is no longer pending either way."""
+        position, quat, _ = self.pending_goal
         self.pending_goal = None
         problem = self.controller.goal_problem(position, q)
         if problem is not None:
             self.log.warn('goal:workspace', f'rejected goal: {problem}')
+            return None
+        return position, quat
+
+    def start_window(self, t, q):
+        goal = self.take_pending_goal(q)
+        if goal is None:
             return
+        position, quat = goal
         t_f = self.controller.set_goal(t, position, quat)
         self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
         self.node.get_logger().info(self._accepted_line(t, position, quat, t_f))
@@ -295,14 +304,9 @@ class ControllerNode:
     def plan_or_start(self, t, q, qd):
         """Per tick, never blocking: hand a new goal to the planner (from this state), or
         start the window of a plan that has arrived (t_i = t)."""
-        if self.pending_goal is not None:
-            position, quat, msg = self.pending_goal
-            self.pending_goal = None
-            problem = self.controller.goal_problem(position, q)
-            if problem is not None:
-                self.log.warn('goal:workspace', f'rejected goal: {problem}')
-            else:
-                self.planner.submit((position, quat), position, quat, q, qd)
+        goal = self.take_pending_goal(q) if self.pending_goal is not None else None
+        if goal is not None:
+            self.planner.submit(goal, *goal, q, qd)
         done = self.planner.take()
         if done is not None:
             self.start_planned(t, *done)
