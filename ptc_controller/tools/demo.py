@@ -17,7 +17,7 @@ from ptc_controller.core import cases
 from ptc_controller.core import gains as params
 from ptc_controller.tools import launcher as launch
 from ptc_controller.tools import metrics
-from ptc_controller.tools.stack import CASE_SETTINGS, START_TIMEOUT_S, Scenario, Stack  # noqa: F401
+from ptc_controller.tools.stack import START_TIMEOUT_S, Scenario, Stack
 from ptc_msgs_py import topics as T
 
 AFTER_TF_S = 2.0
