@@ -62,6 +62,7 @@ from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix
 from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.joint_limits import JointLimits
+from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 from ptc_controller.core.tasks.joint_path import (JointPathPoseReference, JointPathPosture,
                                                   JointTBGReference)
 from ptc_controller.core.tasks.pose import PoseTask
@@ -116,7 +117,7 @@ class PredefinedTimeController:
     """
 
     def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
-                 path_release=True):
+                 path_release=True, speed_rows=False):
         if kind not in ('stc', 'pd'):
             raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
         if reach not in REACH_MODES:
@@ -140,6 +141,9 @@ class PredefinedTimeController:
         if goal_aware:
             self._goal_aware(model, gains, path_release)
         self.tasks = [self.limits, self.pose] + ([self.posture] if posture else [])
+        self.speed = None
+        if speed_rows:
+            self.speed = self.add_task(JointSpeedLimits(arm_idx, nv), priority=1)
         self.stack = LevelStack(nv, gains.damping_threshold)
         self.hid = self.stack.hid
         self._tau9 = np.zeros(9)
@@ -149,8 +153,8 @@ class PredefinedTimeController:
     def _goal_aware(self, model, gains, release):
         """The joint path, its posture task (wrapping the default one) and pose references."""
         self.joint_path = JointTBGReference(model.nv, gains.t_s, r=gains.tbg_degree)
-        self.posture = JointPathPosture(model.nv, self.joint_path, gains.posture_kp,
-                                        gains.posture_kd, fallback=self.posture,
+        self.posture = JointPathPosture(model.nv, self.joint_path, gains.path_kp,
+                                        gains.path_kd, fallback=self.posture,
                                         released_by=self.pose if release else None,
                                         eps=gains.damping_threshold)
         self.tracking.path = JointPathPoseReference(model, self.joint_path, self.pose)

@@ -9,6 +9,7 @@ import yaml
 from ptc_controller.core import gains as params
 from ptc_controller.core import paths
 from ptc_controller.tools import gain_derivation as G
+from ptc_controller.tools import gain_reaches
 from ptc_controller.tools.revision import git_revision
 
 
@@ -72,6 +73,39 @@ def _from_run(args, base):
     return res['L'], res['M'], res['k1'], res['k2'], res['b_min'], source, res['covered']
 
 
+def _from_reaches(args, base):
+    # deferred: the sweep (pybullet) is needed only for this source of bounds
+    from ptc_controller.tools.sweep import make_problems
+    problems = make_problems(args.from_reaches, args.seed)
+    res = gain_reaches.derive_from_reaches(problems, base, margin=args.margin, b_min=args.b_min,
+                                model_scale=args.model_scale,
+                                disturbance=not args.no_disturbance, smooth=args.smooth,
+                                max_iterations=args.iterations, k1=_vec(args.k1, 'k1'),
+                                reach=args.reach)
+    last = res['history'][-1]
+    print(f'ptc gains: bounds of {len(problems)} reaches covered by the gains in the runs made '
+          f'with them (margin {args.margin}): {res["covered"]} after '
+          f'{len(res["history"]) - 1} derivation(s); {last["converged_tf"]}/{len(problems)} '
+          f'converged at t_f in the last round')
+    source = {
+        'reaches': f'{len(problems)} seeded random reaches (tools/sweep.make_problems, seed '
+                   f'{args.seed}: start and goal configurations with the arm outside its '
+                   f'buffers, goal = FK), in-process World + controller (reach {args.reach}, '
+                   f'goal at t = 0, t_s = {base.t_s:g} s, {base.t_s + 2:g} s recorded), model '
+                   f'scale {args.model_scale}, disturbance '
+                   f'{"none" if args.no_disturbance else "PaperDisturbance(2.0, (1,1,1))"}, '
+                   f'base gains {args.base}',
+        'measurement': 'as for a single run, per reach; the bounds of a round are the maxima '
+                       'over the reaches (M_set_by_reach: the reach that set each M)',
+        'iterations': res['history'],
+        'bounds_covered': res['covered'],
+        'b_identified_min': round(res['b_identified_min'], 4),
+        'covered_with_identified_b_no_margin': res['covered_with_identified_b'],
+        'achieved_margin_final': list(last.get('achieved_margin') or []),
+    }
+    return res['L'], res['M'], res['k1'], res['k2'], res['b_min'], source, res['covered']
+
+
 def parse_args(argv):
     ap = argparse.ArgumentParser(prog='ptc gains', description=G.__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -80,6 +114,15 @@ def parse_args(argv):
     ap.add_argument('--from-run', metavar='caseN',
                     help='measure the bounds in in-process closed loops (e.g. case3) until '
                          'self-consistent')
+    ap.add_argument('--from-reaches', type=int, metavar='N',
+                    help='measure the bounds over N seeded random reaches (tools/sweep.py '
+                         'problems, --seed) until self-consistent for all of them')
+    ap.add_argument('--seed', type=int, default=1000,
+                    help='seed of the --from-reaches problems (default 1000; the sweep of '
+                         '`ptc bench paper` uses 0, so the gains are not fitted to it)')
+    ap.add_argument('--reach', choices=['paper', 'goal_aware'], default='goal_aware',
+                    help="the controller's reach in the --from-reaches runs (default "
+                         "goal_aware)")
     ap.add_argument('--margin', type=float, default=1.1, help='multiplier > 1 (default 1.1)')
     ap.add_argument('--b-min', type=float, default=None,
                     help='lower bound of the control coefficient b in (0, 1] (default: '
@@ -96,8 +139,10 @@ def parse_args(argv):
                          f'(default {G.DEFAULT_SMOOTH})')
     ap.add_argument('--out-dir', default=None, help='default: ./config or the installed one')
     args = ap.parse_args(argv)
-    if not args.from_run and (args.L is None or args.M is None):
-        ap.error('give --L and --M, or --from-run caseN')
+    if args.from_run and args.from_reaches:
+        ap.error('give --from-run or --from-reaches, not both')
+    if not (args.from_run or args.from_reaches) and (args.L is None or args.M is None):
+        ap.error('give --L and --M, --from-run caseN or --from-reaches N')
     return args
 
 
@@ -107,7 +152,7 @@ def derivation_record(args, argv, base, L, M, k1, b_min, source):
            'b_min': float(b_min),
            'b_min_reason': ('controller model = model_scale x every inertial parameter '
                             '-> b = model_scale exactly (gains.py docstring)'
-                            if args.from_run and args.b_min is None else
+                            if (args.from_run or args.from_reaches) and args.b_min is None else
                             'given' if args.b_min is not None else
                             'default 1 (no control-coefficient uncertainty)'),
            'k1_rule': G.K1_RULE if args.k1 is None else 'given',
@@ -126,8 +171,9 @@ def main(argv=None):
     covered = None
     try:
         base = params.load_gains(args.base)
-        if args.from_run:
-            L, M, k1, k2, b_min, source, covered = _from_run(args, base)
+        if args.from_run or args.from_reaches:
+            derive_fn = _from_run if args.from_run else _from_reaches
+            L, M, k1, k2, b_min, source, covered = derive_fn(args, base)
             if k1 is None:
                 raise ValueError('no derivation was made (--iterations 0?)')
         else:

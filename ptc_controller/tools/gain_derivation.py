@@ -262,11 +262,12 @@ def measure_run(run, gains, b, smooth=DEFAULT_SMOOTH, dt=PERIOD_S):
 
 
 def closed_loop(case, gains, model_scale=0.8, disturbance=True, duration=None, kind='stc',
-                posture=True, dt=PERIOD_S, record=None, q0=None, goal=None):
+                posture=True, dt=PERIOD_S, record=None, q0=None, goal=None, reach='paper'):
     """In-process closed loop (``closed_loop.run``: World + controller), goal at t = 0.
 
     ``case`` 1-3 selects Table 1's start and goal; ``q0`` (8,) and ``goal`` (p, Q wxyz)
-    override them. Recorded per tick: t, q, qd, e, e_dot, u, tau9 (commanded), lim, damped,
+    override them; ``reach``: the controller's reach ('paper' | 'goal_aware', whose goal plan
+    closed_loop.set_goal computes at tick 0). Recorded per tick: t, q, qd, e, e_dot, u, tau9 (commanded), lim, damped,
     total (step seconds), s, v, e_ref, e_ref_dot, ff (eq. 6 feed-forward), deficit (u minus
     the acceleration the controller's model realises); per period: applied (9,), clamped.
     ``record(k, step_result)`` is called every tick.
@@ -274,7 +275,7 @@ def closed_loop(case, gains, model_scale=0.8, disturbance=True, duration=None, k
     q0 = cases.start(case)[0] if q0 is None else q0
     goal = cases.goal() if goal is None else goal
     ctl = PredefinedTimeController(RobotModel(inertia_scale=model_scale), gains, kind=kind,
-                                   posture=posture)
+                                   posture=posture, reach=reach)
     ticks = {k: [] for k in _TICK_FIELDS}
 
     def on_tick(k, t, q, qd, r):
@@ -312,35 +313,50 @@ def _r(x, n=4):
     return [round(float(v), n) if math.isfinite(float(v)) else None for v in np.ravel(x)]
 
 
+def run_entry(it, run, gains, meas):
+    """The provenance record of one measured run (errors, torques, bounds, b identified)."""
+    errs = errors_at(run, gains.t_s)
+    return {'iteration': it, 'k1': _r(gains.k1, 6), 'k2': _r(gains.k2, 6),
+            'e_p_tf_m': errs[0], 'e_Q_tf': errs[1], 'e_p_max_after_m': errs[2],
+            'e_Q_max_after': errs[3],
+            'peak_commanded_torque_nm': float(np.abs(run['tau9']).max()),
+            'clamped_periods': int(np.sum(run['clamped'])),
+            'regular_from_s': meas['regular_from_s'],
+            'irregular_until_s': meas['irregular_until_s'],
+            'regular_fraction': round(meas['regular_fraction'], 4),
+            'L_measured': _r(meas['L']), 'M_measured': _r(meas['M']),
+            'M_unsmoothed': _r(meas['M_unsmoothed']),
+            'M_whole_run_incl_irregular': _r(meas['M_all']),
+            'b_identified': _r(meas['b_hat']), 'b_fit_r2': _r(meas['b_fit_r2'])}
+
+
 def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturbance=True,
                     smooth=DEFAULT_SMOOTH, max_iterations=6, k1=None, progress=print):
+    """Measure-derive-remeasure on Table 1 case ``case`` until the derived gains cover the
+    bounds measured with them (``fixed_point``)."""
+    b_min = _check_b_min(min(model_scale, 1.0) if b_min is None else b_min)
+
+    def measure(gains, it):
+        run = closed_loop(case, gains, model_scale=model_scale, disturbance=disturbance)
+        meas = measure_run(run, gains, b_min, smooth)
+        return meas, run_entry(it, run, gains, meas)
+    return fixed_point(measure, base, margin, b_min, max_iterations, k1, progress)
+
+
+def fixed_point(measure, base, margin, b_min, max_iterations, k1, progress):
     """Measure-derive-remeasure until the derived gains cover the bounds measured with them.
 
+    ``measure(gains, iteration)`` -> (bounds dict with L, M, b_hat; provenance entry).
     Returns a dict: L, M (the bounds the final gains were derived from), k1, k2, b_min,
-    covered (bool), history (one entry per run), final (the check run's measurement).
+    covered (bool), history (one entry per round), gains.
     """
-    b_min = _check_b_min(min(model_scale, 1.0) if b_min is None else b_min)
     gains, history = base, []
     L = np.zeros(6)
     M = np.zeros(6)
     k1_d = k2_d = None
     covered = False
     for it in range(max_iterations + 1):
-        run = closed_loop(case, gains, model_scale=model_scale, disturbance=disturbance)
-        errs = errors_at(run, gains.t_s)
-        meas = measure_run(run, gains, b_min, smooth)
-        entry = {'iteration': it, 'k1': _r(gains.k1, 6), 'k2': _r(gains.k2, 6),
-                 'e_p_tf_m': errs[0], 'e_Q_tf': errs[1], 'e_p_max_after_m': errs[2],
-                 'e_Q_max_after': errs[3],
-                 'peak_commanded_torque_nm': float(np.abs(run['tau9']).max()),
-                 'clamped_periods': int(np.sum(run['clamped'])),
-                 'regular_from_s': meas['regular_from_s'],
-                 'irregular_until_s': meas['irregular_until_s'],
-                 'regular_fraction': round(meas['regular_fraction'], 4),
-                 'L_measured': _r(meas['L']), 'M_measured': _r(meas['M']),
-                 'M_unsmoothed': _r(meas['M_unsmoothed']),
-                 'M_whole_run_incl_irregular': _r(meas['M_all']),
-                 'b_identified': _r(meas['b_hat']), 'b_fit_r2': _r(meas['b_fit_r2'])}
+        meas, entry = measure(gains, it)
         if k1_d is not None:
             ok = satisfies(k1_d, k2_d, meas['M'], meas['L'], base.t_s, b_min, margin)
             entry['covered_with_margin'] = [bool(v) for v in ok]
@@ -348,8 +364,8 @@ def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturb
                                                           base.t_s, b_min), 3)
             covered = bool(ok.all())
         history.append(entry)
-        progress(f'ptc gains: run {it} (k2 = {np.round(gains.k2, 1).tolist()}): |e_p(t_f)| = '
-                 f'{errs[0]:.2e} m, |e_Q(t_f)| = {errs[1]:.2e}; measured L = '
+        progress(f'ptc gains: round {it} (k2 = {np.round(gains.k2, 1).tolist()}): |e_p(t_f)| = '
+                 f'{entry["e_p_tf_m"]:.2e} m, |e_Q(t_f)| = {entry["e_Q_tf"]:.2e}; measured L = '
                  f'{np.round(meas["L"], 2).tolist()}, M = {np.round(meas["M"], 2).tolist()}, '
                  f'b_hat = {np.round(meas["b_hat"], 3).tolist()}'
                  + (f'; covered: {covered}' if k1_d is not None else ''))
@@ -359,7 +375,11 @@ def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturb
         L, M = np.maximum(L, meas['L']), np.maximum(M, meas['M'])
         k1_d, k2_d = derive(L, M, margin, base.t_s, k1_min=min(base.k1), k1=k1, b_min=b_min)
         gains = params.with_gains(base, k1=tuple(k1_d), k2=tuple(k2_d))
-    # second check: the condition also holds for the smallest *identified* b (no margin)
+    return _identified_check(history, k1_d, k2_d, base, b_min, L, M, covered, gains)
+
+
+def _identified_check(history, k1_d, k2_d, base, b_min, L, M, covered, gains):
+    """Second check: the condition also holds for the smallest *identified* b (no margin)."""
     final = history[-1]
     b_id = min([b for b, r2 in zip(final['b_identified'], final['b_fit_r2'])
                 if b is not None and r2 is not None and r2 >= 0.9] or [b_min])

@@ -1,0 +1,54 @@
+"""Joint-speed rows (issue 13, item 4; the goal-aware reach's ``speed_rows`` option): the arm
+joints' rated speed as a task between the joint limits and the pose.
+
+The youBot's arm joints are rated about pi/2 rad/s (youbot-facts.md); the paper's hierarchy
+bounds positions (eq. 27-29) but no speed. Here, per arm joint j, a unit row e_j^T with the
+target
+
+    qdd_j* = -k_v (qd_j - sign(qd_j) v_on),    activation a_j = s5((|qd_j| - v_on) / (v_max - v_on)),
+
+s5 the C2 smoothstep of tasks/joint_limits.py: inactive below v_on = ``on_fraction`` v_max,
+fully active from v_max on, and then a first-order pull of the speed back to v_on with time
+constant 1 / k_v. The rows are handed to the stack with their activations like the limit rows
+(Mansard's continuous inverse, core/level_stack.py), so the torque stays continuous.
+
+Why a separate level below the joint limits: a limit row must win over a speed row (stopping
+at a limit needs deceleration), and above the pose: a row that is active takes its joint's
+acceleration away from the pose task -- the pose error then grows where the speed would
+exceed the rating, which is the trade the rating asks for. Paths that the goal-time
+feasibility check (core/feasibility.py) passes need no active row when tracked; the rows act
+on the transients (singular starts, model error).
+"""
+import numpy as np
+
+from ptc_controller.core.tasks.base import Level, Task, index_view, smoothstep5, unit_rows_t
+
+SPEED_LIMIT = np.pi / 2     # rad/s, youbot-facts.md (arm joints)
+
+
+class JointSpeedLimits(Task):
+    """Speed rows for the joints ``joint_index`` of an nv-joint model (module docstring)."""
+
+    name = 'joint_speed'
+
+    def __init__(self, joint_index, nv, v_max=SPEED_LIMIT, on_fraction=0.8, k_v=20.0):
+        if not 0.0 < on_fraction < 1.0 or v_max <= 0.0 or k_v <= 0.0:
+            raise ValueError('joint speed rows: need v_max > 0, 0 < on_fraction < 1, k_v > 0')
+        self.index = np.asarray(joint_index, int)
+        self.v_max, self.v_on, self.k_v = float(v_max), float(on_fraction * v_max), float(k_v)
+        self.jacobian_t = unit_rows_t(nv, self.index)
+        self._take = index_view(self.index)
+        n = self.index.size
+        self.activation = np.zeros(n)
+        self.target = np.zeros(n)
+
+    def compute(self, t, q, qd, terms):
+        v = qd[self._take]
+        speed = np.abs(v)
+        if float(speed.max(initial=0.0)) <= self.v_on:       # the usual tick: no row active
+            self.activation.fill(0.0)
+            self.target.fill(0.0)
+        else:
+            self.activation[:] = smoothstep5((speed - self.v_on) / (self.v_max - self.v_on))
+            np.multiply(-self.k_v, v - np.sign(v) * self.v_on, out=self.target)
+        return Level(self.jacobian_t, self.target, activation=self.activation)

@@ -1,0 +1,46 @@
+"""The joint-speed rows (core/tasks/joint_speed.py): inactive below v_on, smooth, full at the
+rating, a target that pulls the speed back to v_on, and a hierarchy that respects them."""
+import numpy as np
+import pytest
+
+from ptc_controller.core.tasks.joint_speed import SPEED_LIMIT, JointSpeedLimits
+
+ARM = np.arange(3, 8)
+
+
+def rows(qd_arm, **kw):
+    task = JointSpeedLimits(ARM, 8, **kw)
+    qd = np.zeros(8)
+    qd[ARM] = qd_arm
+    level = task.compute(0.0, np.zeros(8), qd, None)
+    return task, level
+
+
+def test_inactive_below_the_onset_speed():
+    task, level = rows([0.0, 1.0, -1.2, 0.5, 1.25])       # all below 0.8 pi/2 = 1.257
+    assert not level.activation.any() and not level.target.any()
+    assert level.jacobian_t.shape == (8, 5)
+
+
+def test_activation_is_smooth_and_full_at_the_rating():
+    v_on = 0.8 * SPEED_LIMIT
+    speeds = np.linspace(v_on, SPEED_LIMIT, 5)
+    _, level = rows(speeds)
+    a = level.activation
+    assert a[0] == 0.0 and a[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(a) > 0.0)
+    _, beyond = rows([-3.0, 3.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(beyond.activation[:2], 1.0)
+
+
+def test_target_pulls_the_speed_back_to_the_onset_speed():
+    task, level = rows([3.0, -3.0, 0.0, 0.0, 0.0], k_v=20.0)
+    v_on = task.v_on
+    assert level.target[0] == pytest.approx(-20.0 * (3.0 - v_on))
+    assert level.target[1] == pytest.approx(+20.0 * (3.0 - v_on))
+
+
+def test_bad_parameters_are_refused():
+    for kw in ({'v_max': 0.0}, {'on_fraction': 1.0}, {'k_v': -1.0}):
+        with pytest.raises(ValueError):
+            JointSpeedLimits(ARM, 8, **kw)
