@@ -1,5 +1,5 @@
-"""A deep Fast DDS shared-memory receive queue for the recorder's participant (a profile file
-pointed to by the environment before rclpy starts)."""
+"""The Fast DDS profile of ptc's participants (a file pointed to by the environment before rclpy
+starts): a deep shared-memory receive queue, and prompt re-announcement for quick discovery."""
 import os
 import tempfile
 from pathlib import Path
@@ -9,8 +9,16 @@ from pathlib import Path
 # longer than that (2 cores shared by sim, controller and recorder) loses whole bursts, which the
 # publishers' KEEP_LAST 10 history cannot resend. The recorder's own participant therefore gets
 # a deep port queue and a larger segment (its publishers and QoS are unchanged).
+#
+# Discovery (issue 20, measured with tcpdump on lo): with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# (unicast discovery) a new participant -- a `ptc goal` process -- announces itself, the running
+# nodes answer at once with their DATA(p), but the newcomer, still initialising, does not act on
+# that first answer: it discovers them only with their next periodic announcement, every 3 s by
+# default, so a short-lived process waited 0-3 s (measured 0.0-2.8 s) before its publisher
+# matched. Long-running ptc participants therefore re-announce every ANNOUNCE_PERIOD_NS (one
+# ~500-byte datagram per initial-peer port, on loopback only); the lease stays Fast DDS's 20 s.
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by ptc record: deep shared-memory receive queue for the recorder's participant -->
+<!-- written by ptc: deep shared-memory receive queue, re-announcement every {announce_ns} ns -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -31,12 +39,18 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
         <transport_id>ptc_record_udp</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>{announce_ns}</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
 </profiles>
 """
 SHM_PORT_QUEUE = 16384          # messages (default 512)
 SHM_SEGMENT = 16 * 1024 * 1024  # bytes (default 512 KiB)
+ANNOUNCE_PERIOD_NS = 250_000_000  # participant re-announcement period (Fast DDS default 3 s)
 PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
@@ -49,7 +63,8 @@ def use_deep_dds_queues() -> str | None:
         return None
     if any(os.environ.get(var) for var in PROFILE_VARS):
         return None
-    text = FASTDDS_PROFILE.format(segment=SHM_SEGMENT, queue=SHM_PORT_QUEUE)
+    text = FASTDDS_PROFILE.format(segment=SHM_SEGMENT, queue=SHM_PORT_QUEUE,
+                                  announce_ns=ANNOUNCE_PERIOD_NS)
     path = Path(tempfile.gettempdir()) / f'ptc_record_fastdds_{os.getuid()}.xml'
     if not path.is_file() or path.read_text() != text:
         tmp = path.with_name(f'{path.name}.{os.getpid()}')

@@ -2,7 +2,9 @@
 
 QoS is reliable / volatile / depth 10 everywhere (what ``ros2 topic pub/echo`` use), except
 ``/robot_description`` (late joiners get the URDF) and ``/ptc/goal_configuration`` (latched
-per goal), which are transient-local, depth 1.
+per goal), which are transient-local, depth 1, and ``/ptc/goal_status`` (the controller's
+answer to each goal: transient-local, depth 10, so a sender whose reader matches late still
+finds the answer to its goal among the last ten).
 Diagnostic vectors are ``sensor_msgs/JointState``: a stamped, named vector that Foxglove
 plots by name (``/ptc/task_error.position[3]``) and that needs no custom message package.
 """
@@ -18,6 +20,7 @@ class Topic:
     type: str              # ROS type name, e.g. 'sensor_msgs/msg/JointState'
     transient_local: bool = False
     doc: str = ''
+    depth: int = 0          # 0: 1 if transient-local, else 10
 
 
 JOINT_STATES = Topic('/joint_states', 'sensor_msgs/msg/JointState', doc='sim state, 500 Hz, stamp = sim time; position/velocity/effort (applied generalized force) of the 8 joints')
@@ -37,7 +40,8 @@ ACTUATOR_TORQUE = Topic('/ptc/actuator_torque', 'sensor_msgs/msg/JointState', do
 COMPUTE_TIME = Topic('/ptc/compute_time', 'sensor_msgs/msg/JointState', doc='position = seconds per part of the controller step (total, model, tasks, hierarchy, mapping)')
 WINDOW = Topic('/ptc/window', 'sensor_msgs/msg/JointState', doc='names t_i, t_f, progress, active; TBG window status')
 EE_POSE = Topic('/ptc/ee_pose', 'geometry_msgs/msg/PoseStamped', doc='current end-effector pose (controller model FK)')
-ACTIVE_GOAL = Topic('/ptc/goal', 'geometry_msgs/msg/PoseStamped', doc='the goal the controller accepted')
+ACTIVE_GOAL = Topic('/ptc/goal', 'geometry_msgs/msg/PoseStamped', doc='the goal the controller accepted; stamp = its t_i')
+GOAL_STATUS = Topic('/ptc/goal_status', 'diagnostic_msgs/msg/DiagnosticArray', transient_local=True, depth=10, doc='the answer to each /goal_pose: accepted (stamp = t_i; t_i, t_f) or rejected (stamp = decision time; the reason), echoing the goal it answers (ptc_msgs_py.goal_status)')
 GOAL_CONFIGURATION = Topic('/ptc/goal_configuration', 'sensor_msgs/msg/JointState', transient_local=True, doc="goal-aware reach (--reach goal_aware): once per accepted plan; stamp = the goal's t_i, names = the 8 joints, position = q* (IK goal configuration)")
 # simulator diagnostics
 APPLIED_TORQUE = Topic('/ptc/applied_torque', 'sensor_msgs/msg/JointState', doc='effort = actuator torques applied after clamping; position = 1 where clamped this step')
@@ -46,7 +50,8 @@ SIM_STATUS = Topic('/ptc/sim_status', 'sensor_msgs/msg/JointState', doc='names b
 
 ALL = (JOINT_STATES, CLOCK, COMMANDS, GOAL, ROBOT_DESCRIPTION, MARKERS, TASK_ERROR,
        TASK_REFERENCE, SLIDING_SURFACE, TASK_INPUT, JOINT_LIMITS, GENERALIZED_TORQUE,
-       ACTUATOR_TORQUE, COMPUTE_TIME, WINDOW, EE_POSE, ACTIVE_GOAL, GOAL_CONFIGURATION,
+       ACTUATOR_TORQUE, COMPUTE_TIME, WINDOW, EE_POSE, ACTIVE_GOAL, GOAL_STATUS,
+       GOAL_CONFIGURATION,
        APPLIED_TORQUE,
        DISTURBANCE, SIM_STATUS)
 BY_NAME = {t.name: t for t in ALL}
@@ -57,7 +62,8 @@ def qos(topic: Topic):
     # deferred: pure tools (figures, metrics) use the topic table without ROS
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=1 if topic.transient_local else 10,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=topic.depth or (1 if topic.transient_local else 10),
         reliability=ReliabilityPolicy.RELIABLE,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if topic.transient_local
                     else DurabilityPolicy.VOLATILE))

@@ -3,8 +3,13 @@
 Two stepping modes:
 - lockstep (demo, bench, tests): publish the state, wait for the command that answers it
   (or ``--lockstep-timeout`` wall seconds, with a warning), apply it, step. Deterministic
-  and as fast as the CPU allows. Before the first command the sim does not advance; it
-  re-publishes its initial state so late joiners see it.
+  and as fast as the CPU allows. Before the first command (and, with ``--hold-until-goal``,
+  before the controller accepted a goal) time stands still: the held state is published
+  without flooding identical stamps (:class:`ptc_sim.hold.HeldState`): once on entering the hold, once
+  promptly for each newly matched /joint_states or /clock subscriber or command publisher
+  (a controller that starts late gets its first state at once), every
+  20 ms while a goal sent on /goal_pose waits for the controller's answer (it needs a state
+  to start the window), and otherwise once per second of wall time. The answered held state is the first state of the run (t = 0).
 - realtime (interactive default): step on wall-clock time at the physics rate and apply
   the latest command.
 No command for ``--command-timeout`` seconds of sim time after the first one switches to
@@ -28,6 +33,8 @@ from visualization_msgs.msg import MarkerArray
 
 from ptc_controller.core import cases
 from ptc_controller.core.robot import TORQUE_LIMIT_NM
+from diagnostic_msgs.msg import DiagnosticArray
+
 from ptc_msgs_py import markers
 from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import answered_stamp_ns, command_from_msg, named_vector, sec_to_stamp
@@ -36,11 +43,11 @@ from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, set
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 from ptc_msgs_py.tickstats import TickStats
 from ptc_sim.brake import HoldingBrake
+from ptc_sim.hold import HeldState
 from ptc_sim.world import PaperDisturbance, World
 
 MARKER_PERIOD = 0.04      # s of sim time: 25 Hz 3-D view
 STATUS_PERIOD = 0.1       # s of sim time
-IDLE_REPUBLISH = 0.2      # s of wall time between re-publications while waiting
 # --stats FILE (ptc_msgs_py.tickstats). Per published state k: state_pub_ns (just before
 # /joint_states is published), state_stamp_ns (its sim stamp), scheduled_ns (realtime: when
 # the tick was due), publish_ns (time spent publishing all of the tick's sim topics) and
@@ -136,10 +143,17 @@ class SimNode:
         self.pub_markers = self._publisher(T.MARKERS, MarkerArray)
         self.pub_description = self._publisher(T.ROBOT_DESCRIPTION, String)
         self.pub_description.publish(String(data=world.urdf_text))
-        node.create_subscription(Float64MultiArray, T.COMMANDS.name, self.on_command,
-                                 T.qos(T.COMMANDS))
+        self.command_sub = node.create_subscription(Float64MultiArray, T.COMMANDS.name,
+                                                    self.on_command, T.qos(T.COMMANDS))
         node.create_subscription(PoseStamped, T.ACTIVE_GOAL.name, self.on_goal,
                                  T.qos(T.ACTIVE_GOAL))
+        if config.mode == 'lockstep':   # while holding: a goal on its way needs a state
+            node.create_subscription(PoseStamped, T.GOAL.name, self.on_goal_sent,
+                                     T.qos(T.GOAL))
+            node.create_subscription(DiagnosticArray, T.GOAL_STATUS.name, self.on_goal_answer,
+                                     T.qos(T.GOAL_STATUS))
+        self.goal_sent_at = None       # wall time a /goal_pose arrived, until it is answered
+        self.held_publishes = 0        # states published while time was held
         self._status, self._wrench = JointState(), WrenchStamped()
         self.command = None            # latest valid command (9,)
         self.last_command_time = None  # sim time of its arrival
@@ -169,6 +183,12 @@ class SimNode:
         if np.isfinite(goal[0]).all() and np.isfinite(goal[1]).all():
             self.goal = goal
             self.goal_seen = True
+
+    def on_goal_sent(self, _msg):
+        self.goal_sent_at = time.monotonic()
+
+    def on_goal_answer(self, _msg):
+        self.goal_sent_at = None
 
     def holding_time(self):
         """Lockstep only: time stands still until commands (and, if asked, a goal) come."""
@@ -302,32 +322,26 @@ class SimNode:
 
 
 def run_lockstep(sim, executor, stop, duration):
-    first_wait_logged = False
+    if sim.holding_time():     # only at the start: a command and a goal, once seen, stay
+        sim.node.get_logger().info(
+            'lockstep: waiting for the first command' +
+            (' and an accepted goal (--hold-until-goal)' if sim.config.hold_until_goal
+             else '') + '; the held state is published when needed, not repeated')
+        if not HeldState(sim).wait(executor, stop):
+            return
+        sim.step()             # the answered held state is the run's first, never repeated
     while not stop and sim.world.time < duration:
         sim.answered = False
         sim.publish_state()
-        if sim.holding_time():  # hold time, re-publish periodically
-            if not first_wait_logged:
-                sim.node.get_logger().info(
-                    'lockstep: waiting for the first command' +
-                    (' and an accepted goal (--hold-until-goal)' if sim.config.hold_until_goal
-                     else ''))
-                first_wait_logged = True
-            deadline = time.monotonic() + IDLE_REPUBLISH
-            while not stop and not sim.answered and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.02)
-            if sim.holding_time():
-                continue
-        else:
-            deadline = time.monotonic() + sim.config.lockstep_timeout
-            while not stop and not sim.answered:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    sim.log.warn('lockstep', f'lockstep: no command within '
-                                 f'{sim.config.lockstep_timeout:.3f} s wall at '
-                                 f't={sim.world.time:.3f} s; stepping on')
-                    break
-                executor.spin_once(timeout_sec=remaining)
+        deadline = time.monotonic() + sim.config.lockstep_timeout
+        while not stop and not sim.answered:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                sim.log.warn('lockstep', f'lockstep: no command within '
+                             f'{sim.config.lockstep_timeout:.3f} s wall at '
+                             f't={sim.world.time:.3f} s; stepping on')
+                break
+            executor.spin_once(timeout_sec=remaining)
         sim.step()
 
 
@@ -386,7 +400,8 @@ def main(argv=None) -> int:
         node.get_logger().info(
             f'ptc sim: stopped at t={world.time:.3f} s ({stop.signal_name or "duration"}); '
             f'clamped steps {world.clamped_steps}, rejected commands {sim.rejected}, '
-            f'brake episodes {sim.timeouts}, late answers {sim.late_answers}')
+            f'brake episodes {sim.timeouts}, late answers {sim.late_answers}, held state '
+            f'published {sim.held_publishes} times')
         if sim.stats is not None:
             sim.stats.write(dict(clamped_steps=world.clamped_steps, rejected=sim.rejected,
                                  brake_episodes=sim.timeouts, sim_time_s=world.time))

@@ -49,6 +49,7 @@ from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
                                      stamp_to_sec)
 from ptc_msgs_py.fastpath import message_path
+from ptc_msgs_py.goal_status import GoalStatus
 from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 from ptc_msgs_py.tickstats import TickStats
@@ -119,6 +120,8 @@ class ControllerNode:
             len(settings.actuator_names))
         self.pub_goal = node.create_publisher(PoseStamped, T.ACTIVE_GOAL.name,
                                               T.qos(T.ACTIVE_GOAL))
+        self.goal_status = GoalStatus(node)   # the answer to each goal (/ptc/goal_status)
+        self.goal_msg = self.planning_msg = None   # the goal taken last / being planned
         self.diag = Diagnostics(node, list(settings.joint_names), list(settings.actuator_names),
                                 fast=path.kind == 'cdr')
         self.reader = path.subscribe_states(node, topics['joint_states'], self.on_state,
@@ -157,7 +160,11 @@ class ControllerNode:
             position, quat = goal_from_msg(msg)
         except ValueError as exc:
             self.log.warn(f'goal:{getattr(exc, "kind", "other")}', f'rejected goal: {exc}')
+            self.goal_status.rejected(msg, self.last_t or 0.0, f'rejected goal: {exc}')
             return
+        if self.pending_goal is not None:
+            self.goal_status.rejected(self.pending_goal[2], self.last_t or 0.0,
+                                      'superseded by a newer goal before its window started')
         self.pending_goal = (position, quat, msg)
 
     def on_state(self, data):
@@ -256,6 +263,8 @@ class ControllerNode:
             f'{silent:.2f} s without a state: simulator restarted (restart {self.restarts}); '
             f'holding the pose found{dropped}')
         self.controller.hold()
+        if self.pending_goal is not None:
+            self.goal_status.rejected(self.pending_goal[2], t, 'dropped: simulator restarted')
         self.pending_goal, self.clock_t = None, None
         if self.planner is not None:
             self.planner.cancel()
@@ -277,11 +286,12 @@ class ControllerNode:
     def take_pending_goal(self, q):
         """The pending goal's (position, quat) if it is plausible from ``q``, else None
         (rejected with its reason); the goal is no longer pending either way."""
-        position, quat, _ = self.pending_goal
+        position, quat, self.goal_msg = self.pending_goal
         self.pending_goal = None
         problem = self.controller.goal_problem(position, q)
         if problem is not None:
             self.log.warn('goal:workspace', f'rejected goal: {problem}')
+            self.goal_status.rejected(self.goal_msg, self.last_t, f'rejected goal: {problem}')
             return None
         return position, quat
 
@@ -291,8 +301,10 @@ class ControllerNode:
             return
         position, quat = goal
         t_f = self.controller.set_goal(t, position, quat)
+        line = self._accepted_line(t, position, quat, t_f)
+        self.goal_status.accepted(self.goal_msg, t, t_f, line)
         self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
-        self.node.get_logger().info(self._accepted_line(t, position, quat, t_f))
+        self.node.get_logger().info(line)
 
     @staticmethod
     def _accepted_line(t, position, quat, t_f, note=''):
@@ -306,6 +318,10 @@ class ControllerNode:
         start the window of a plan that has arrived (t_i = t)."""
         goal = self.take_pending_goal(q) if self.pending_goal is not None else None
         if goal is not None:
+            if self.planner.pending and self.planning_msg is not None:
+                self.goal_status.rejected(self.planning_msg, t, 'superseded by a newer goal '
+                                          'while being planned')
+            self.planning_msg = self.goal_msg
             self.planner.submit(goal, *goal, q, qd)
         done = self.planner.take()
         if done is not None:
@@ -316,14 +332,20 @@ class ControllerNode:
         log = self.node.get_logger()
         where = (f'p=({position[0]:.4f}, {position[1]:.4f}, {position[2]:.4f}) '
                  f'Q=({quat[0]:.4f}, {quat[1]:.4f}, {quat[2]:.4f}, {quat[3]:.4f})')
+        msg, self.planning_msg = self.planning_msg, None
         if error is not None:
             log.warning(f'goal {where} rejected: planning failed ({error!r}); keeping the '
                         'previous goal')
+            self.goal_status.rejected(msg, t, f'planning failed ({error!r})')
             return
         if not plan.accepted:
             log.warning(f'{plan.message}: {where}; keeping the previous goal')
+            self.goal_status.rejected(msg, t, plan.message)
             return
         t_f = self.controller.set_goal(t, position, quat, goal_configuration=plan)
+        warned = not (plan.verdict == 'ok' and plan.feasible)
+        self.goal_status.accepted(msg, t, t_f, plan.message if warned else 'accepted',
+                                  warning=warned)
         self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
         self.pub_goal_configuration.publish(named_vector(
             JointState(), t, names=self.settings.joint_names, position=plan.q_star))

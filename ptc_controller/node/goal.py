@@ -1,51 +1,157 @@
-"""``ptc goal X Y Z QW QX QY QZ``: publish one goal PoseStamped and exit once delivered."""
+"""``ptc goal X Y Z QW QX QY QZ``: send one goal and report what the controller did with it.
+
+Publishes one ``PoseStamped`` on /goal_pose (stamp = the sim time it is sent at: the latest
+/clock; zero when no simulator publishes one) and waits for the controller's answer to *that*
+goal on /ptc/goal_status (``ptc_msgs_py.goal_status``: the answer echoes the goal's stamp,
+frame and pose, so an older goal's answer in the topic's transient-local history is never
+taken for it). It returns as soon as the outcome is known; every wait is a condition with a
+deadline, never a fixed sleep.
+
+Exit codes:
+  0  accepted: prints t_i and t_f of the goal's window
+  1  rejected: prints the controller's reason
+  2  usage error (bad arguments)
+  3  no controller listening: nothing subscribed to /goal_pose within --timeout
+  4  no answer: the goal was published to a subscriber, but no answer to it came within
+     --timeout, or the subscriber left before answering (e.g. the controller was killed)
+"""
 import argparse
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
 
+from ptc_msgs_py import goal_status
+from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import fill_pose
 from ptc_msgs_py.rosnode import ros_context
-from ptc_msgs_py.topics import GOAL, qos
+
+ACCEPTED, REJECTED, USAGE, NO_CONTROLLER, NO_ANSWER = 0, 1, 2, 3, 4
+SETTLE_S = 1.0     # s after the controller is found: to get /clock and match /ptc/goal_status
+LEFT_GRACE_S = 0.5  # s an answer may still arrive after the subscriber has left
 
 
 def parse_args(argv):
     ap = argparse.ArgumentParser(
-        prog='ptc goal', description='Publish one end-effector goal on /goal_pose and exit 0 '
-        'once a subscriber acknowledged it (reliable QoS); non-zero after --timeout.')
+        prog='ptc goal', description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     for name in ('x', 'y', 'z'):
         ap.add_argument(name, type=float, help=f'goal position {name} [m] in frame world')
     for name in ('qw', 'qx', 'qy', 'qz'):
         ap.add_argument(name, type=float, help=f'goal orientation quaternion {name} (scalar first)')
     ap.add_argument('--frame', default='world', help='header.frame_id (default world)')
-    ap.add_argument('--topic', default='/goal_pose')
+    ap.add_argument('--topic', default=T.GOAL.name)
     ap.add_argument('--timeout', type=float, default=10.0,
-                    help='seconds to wait for a subscriber and its acknowledgement')
+                    help='seconds to wait for a controller, and then for its answer (default 10)')
     return ap.parse_args(argv)
+
+
+class GoalClient:
+    """The node's three endpoints and what arrived on them (spun by ``spin_until``)."""
+
+    def __init__(self, node, topic):
+        self.node = node
+        self.pub = node.create_publisher(PoseStamped, topic, T.qos(T.GOAL))
+        self.answers = []
+        self.status = node.create_subscription(DiagnosticArray, T.GOAL_STATUS.name,
+                                               self.answers.append, T.qos(T.GOAL_STATUS))
+        self.clock = None
+        self.clock_sub = node.create_subscription(Clock, T.CLOCK.name, self._on_clock,
+                                                  T.qos(T.CLOCK))
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+
+    def _on_clock(self, msg):
+        self.clock = msg.clock
+
+    def spin_until(self, predicate, deadline):
+        """Serve callbacks until ``predicate()`` or the monotonic ``deadline``; its value."""
+        while True:
+            value = predicate()
+            if value or time.monotonic() >= deadline:
+                return value
+            self.executor.spin_once(timeout_sec=min(0.01, max(deadline - time.monotonic(), 0)))
+
+    def answer_to(self, key):
+        """The parsed answer whose echoed goal is ``key`` (goal_status.goal_key), or None."""
+        for msg in self.answers:
+            a = goal_status.parse(msg)
+            if a is not None and (a.get('goal_stamp'), a.get('goal_frame'), a.get('goal')) == key:
+                return a
+        return None
+
+
+def send(client, args):
+    """Find the controller, stamp and publish the goal; (exit code or None, key, message)."""
+    deadline = time.monotonic() + args.timeout
+    if not client.spin_until(lambda: client.pub.get_subscription_count() > 0, deadline):
+        return NO_CONTROLLER, None, None
+    # the sim time to stamp the goal with, and the answer topic matched (short, bounded)
+    settle = min(deadline, time.monotonic() + SETTLE_S)
+    client.spin_until(lambda: client.clock is not None and
+                      client.status.get_publisher_count() > 0, settle)
+    client.node.destroy_subscription(client.clock_sub)   # 500 Hz: not needed any more
+    msg = fill_pose(PoseStamped(), 0.0, (args.x, args.y, args.z),
+                    (args.qw, args.qx, args.qy, args.qz), frame=args.frame)
+    if client.clock is not None:
+        msg.header.stamp = client.clock
+    client.pub.publish(msg)
+    return None, goal_status.goal_key(msg), msg
+
+
+def await_answer(client, key, timeout):
+    """(answer to the goal ``key`` or None, whether its subscriber had left meanwhile)."""
+    deadline = time.monotonic() + timeout
+    left = {'at': None}   # when the goal's subscriber was last seen gone
+
+    def done():
+        if client.answer_to(key) is not None:
+            return True
+        if client.pub.get_subscription_count() > 0:
+            left['at'] = None
+            return False
+        left['at'] = left['at'] or time.monotonic()
+        return time.monotonic() - left['at'] > LEFT_GRACE_S
+    client.spin_until(done, deadline)
+    return client.answer_to(key), left['at'] is not None
+
+
+def report(args, code, msg, answer, left):
+    """Print the outcome (stdout for accepted, stderr otherwise); the exit code."""
+    where = (f'p=({args.x}, {args.y}, {args.z}) Q=({args.qw}, {args.qx}, {args.qy}, '
+             f'{args.qz}) frame {args.frame!r}')
+    if code == NO_CONTROLLER:
+        print(f'ptc goal: no controller listening: no subscriber on {args.topic} after '
+              f'{args.timeout:.1f} s (is the controller running, on this ROS_DOMAIN_ID?)',
+              file=sys.stderr)
+        return NO_CONTROLLER
+    sent = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    if answer is None:
+        why = ('the subscriber left before answering (controller stopped?)' if left else
+               f'no answer on {T.GOAL_STATUS.name} within {args.timeout:.1f} s')
+        print(f'ptc goal: sent {where} at sim time {sent:.3f} s, but {why}; its outcome is '
+              'unknown', file=sys.stderr)
+        return NO_ANSWER
+    if answer['outcome'] == 'accepted':
+        note = f' (warning: {answer["message"]})' if answer['level'] == goal_status.WARN[0] \
+            else ''
+        print(f'ptc goal: accepted {where}: window t_i = {answer["t_i"]:.3f} s to '
+              f't_f = {answer["t_f"]:.3f} s (sim time){note}')
+        return ACCEPTED
+    print(f'ptc goal: rejected {where}: {answer["message"]}', file=sys.stderr)
+    return REJECTED
 
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     with ros_context('ptc_goal') as node:
-        pub = node.create_publisher(PoseStamped, args.topic, qos(GOAL))
-        deadline = time.monotonic() + args.timeout
-        while pub.get_subscription_count() == 0:
-            if time.monotonic() > deadline:
-                print(f'ptc goal: no subscriber on {args.topic} after {args.timeout:.1f} s '
-                      '(is the controller running, on this ROS_DOMAIN_ID?)', file=sys.stderr)
-                return 1
-            time.sleep(0.02)
-        msg = fill_pose(PoseStamped(), 0.0, (args.x, args.y, args.z),
-                        (args.qw, args.qx, args.qy, args.qz), frame=args.frame)
-        msg.header.stamp = node.get_clock().now().to_msg()
-        pub.publish(msg)
-        remaining = max(deadline - time.monotonic(), 0.1)
-        if not pub.wait_for_all_acked(Duration(seconds=remaining)):
-            print(f'ptc goal: goal published but not acknowledged within {args.timeout:.1f} s',
-                  file=sys.stderr)
-            return 1
-    print(f'ptc goal: delivered p=({args.x}, {args.y}, {args.z}) '
-          f'Q=({args.qw}, {args.qx}, {args.qy}, {args.qz}) frame {args.frame!r}')
-    return 0
+        client = GoalClient(node, args.topic)
+        code, key, msg = send(client, args)
+        answer = left = None
+        if code is None:
+            answer, left = await_answer(client, key, args.timeout)
+        client.executor.shutdown(timeout_sec=0.5)
+    return report(args, code, msg, answer, left)

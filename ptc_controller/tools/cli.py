@@ -19,6 +19,8 @@ SUBCOMMANDS = {
     'bench': ('ptc_controller.tools.bench', 'benchmarks: `ptc bench paper|perf --out DIR`'),
     'gains': ('ptc_controller.tools.gain_cli', 'derive super-twisting gains from a disturbance bound'),
 }
+# nodes that get ptc's Fast DDS profile (ptc_msgs_py.dds_queues) unless the user set their own
+LONG_RUNNING_NODES = ('sim', 'controller', 'record')
 
 
 def usage() -> str:
@@ -37,6 +39,9 @@ def main(argv=None) -> int:
         print(f'ptc: unknown subcommand {name!r}\n\n{usage()}', file=sys.stderr)
         return 2
     ensure_ament_prefix()
+    if name in LONG_RUNNING_NODES:   # prompt discovery for short-lived peers (`ptc goal`)
+        from ptc_msgs_py.dds_queues import use_deep_dds_queues
+        use_deep_dds_queues()
     module_name = SUBCOMMANDS[name][0]
     try:
         module = importlib.import_module(module_name)

@@ -28,12 +28,15 @@ Everything is measured in one run, side by side, so ratios are meaningful on a s
 4. **Lockstep** (case 1, sim ``--duration``): simulated seconds per wall second for the demo's
    configuration and variants that remove one cost at a time (no recorder, decimated
    diagnostics, neither), with the per-tick round trip split the same way.
+5. **`ptc goal`** (``goal_cli``): the wall and CPU time of ``ptc goal`` calls, one after
+   another as a user sends them, against a lockstep sim + controller once the graph is
+   discovered (accepted goals, the first while the sim holds, and a rejected far goal).
 
 Writes ``DIR/results.json`` and ``DIR/report.md``; ``--baseline FILE`` (an earlier
 results.json) adds a before/after column to the report.
 
 Modules: ``cli`` (options, main), ``steps`` (sections 1-2, in process), ``dds_runs`` (sections
-3-4, the node stack of ``tools.stack``), ``analysis`` (joining and analysing the nodes'
+3-4, the node stack of ``tools.stack``), ``goal_cli`` (section 5), ``analysis`` (joining and analysing the nodes'
 ``--stats`` records), ``stats`` (distributions), ``report`` (targets, report.md).
 """
 from ptc_controller.tools.bench_perf.analysis import (analyse_lockstep, analyse_realtime,  # noqa: F401

@@ -13,6 +13,7 @@ from ptc_controller.tools import launcher as launch
 from ptc_controller.tools.bench_perf.dds_runs import (DEFAULT_LOCKSTEP, LOCKSTEP_VARIANTS,
                                                       REALTIME_VARIANTS, run_lockstep,
                                                       run_realtime)
+from ptc_controller.tools.bench_perf.goal_cli import run_goal_cli
 from ptc_controller.tools.bench_perf.report import TARGETS, evaluate_targets, write_report
 from ptc_controller.tools.bench_perf.steps import (bench_controller, bench_controller_cold,
                                                    bench_diagnostics, bench_sim_step,
@@ -35,8 +36,9 @@ def parse_args(argv):
                     help='sim seconds of each lockstep run after its goal (default %(default)s'
                          ' = t_s + 2, the demo)')
     ap.add_argument('--sections', nargs='+',
-                    default=['controller', 'sim', 'realtime', 'lockstep'],
-                    choices=['controller', 'sim', 'realtime', 'lockstep'])
+                    default=['controller', 'sim', 'realtime', 'lockstep', 'goal'],
+                    choices=['controller', 'sim', 'realtime', 'lockstep', 'goal'],
+                    help='goal = the wall time of `ptc goal` calls against a running stack')
     ap.add_argument('--lockstep-variants', nargs='+', default=list(DEFAULT_LOCKSTEP),
                     choices=list(LOCKSTEP_VARIANTS))
     ap.add_argument('--realtime-variants', nargs='+', default=list(REALTIME_VARIANTS),
@@ -109,6 +111,10 @@ def main(argv=None) -> int:
                                                  args.lockstep_seconds, recorder=recorder,
                                                  ctl_extra=ctl_extra, sim_extra=sim_extra)
             save()
+    if 'goal' in args.sections:
+        print('bench perf: ptc goal against a running stack', flush=True)
+        res['goal_cli'] = run_goal_cli(out)
+        save()
     res['elapsed_s'] = time.monotonic() - t_all
     save()
     print((out / 'report.md').read_text())

@@ -4,6 +4,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_controller.tools.bench_perf.goal_cli import report_lines as goal_report_lines
+
 TARGETS = {
     'controller_step_p99_us': 150.0,
     'latency_p99_ms': 1.0,
@@ -126,6 +128,9 @@ HEADLINES = [
     ('lockstep, rclpy executor + messages (before): sim s per wall s',
      'lockstep.rclpy_executor_and_messages.real_time_factor'),
     ('lockstep --rt-priority 50: sim s per wall s', 'lockstep.demo_rt.real_time_factor'),
+    ('ptc goal, accepted: wall p50 [s]', 'goal_cli.accepted_wall_s.p50'),
+    ('ptc goal, accepted: wall max [s]', 'goal_cli.accepted_wall_s.max'),
+    ('ptc goal, rejected: wall [s]', 'goal_cli.rejected_wall_s.p50'),
 ]
 
 
@@ -242,6 +247,7 @@ def write_report(res, path, baseline=None):
                 f"{_fmt(v['sim_publish_us']['p50'])} | "
                 f"{_fmt(v['controller_diagnostics_us']['p50'])} | "
                 f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
+    lines += goal_report_lines(res.get('goal_cli'))
     if res.get('notes'):
         lines += ['', '## Notes', ''] + [f'- {n}' for n in res['notes']]
     Path(path).write_text('\n'.join(lines) + '\n')
