@@ -170,8 +170,19 @@ class Stack:
         else:
             self._wait(lambda: self.probe.node.count_publishers(topic.name) >= 1, who)
 
+    def sim_time(self):
+        """The latest sim time the probe saw (/joint_states, else /ptc/sim_status, when
+        watched), else 0.0 (a lockstep sim holding its start)."""
+        for topic in (T.JOINT_STATES, T.SIM_STATUS):
+            msg = self.probe.latest(topic.name) if self._watched(topic) else None
+            if msg is not None:
+                return stamp_seconds(msg)
+        return 0.0
+
     def goal_message(self, position, quat):
-        return fill_pose(T.message_class(T.GOAL.type)(), 0.0, position, quat)
+        """A goal PoseStamped stamped with the sim time it is sent at (``sim_time``), so a
+        recording shows when it was sent whatever its receive (log) time."""
+        return fill_pose(T.message_class(T.GOAL.type)(), self.sim_time(), position, quat)
 
     def send_goal(self, position, quat, timeout=30.0, resend=2.0):
         """Publish the goal, again every ``resend`` s until the controller echoes it on
@@ -180,10 +191,9 @@ class Stack:
         applied once); returns its t_i from the echo."""
         name = T.ACTIVE_GOAL.name
         n = self.probe.count(name)
-        msg = self.goal_message(position, quat)
         deadline = time.monotonic() + timeout
         while True:
-            self.goal_pub.publish(msg)
+            self.goal_pub.publish(self.goal_message(position, quat))
             left = max(deadline - time.monotonic(), 0.01)
             try:
                 launch.wait_for(lambda: self.probe.count(name) > n, min(resend, left),
