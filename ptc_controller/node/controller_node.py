@@ -49,7 +49,7 @@ from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
                                      stamp_to_sec)
 from ptc_msgs_py.fastpath import message_path
-from ptc_msgs_py.goal_status import GoalStatus
+from ptc_msgs_py.goal_status import GoalStatus, goal_key
 from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 from ptc_msgs_py.tickstats import TickStats
@@ -57,6 +57,7 @@ from ptc_msgs_py.tickstats import TickStats
 STALE_STATE = 0.02  # s of sim time on /clock without a valid state -> stale
 RESTART_JUMP = 1.0      # s of sim time: a larger backwards stamp jump is a new sim run
 RESTART_SILENCE = 0.5   # wall s without a valid state, then any backwards stamp is one too
+RESENT_GOAL = 3.0       # wall s: a goal identical to the last one received sooner is a resend
 STEP_PARTS = ('model', 'tasks', 'hierarchy', 'mapping')   # StepResult.timings in --stats
 # --stats FILE (ptc_msgs_py.tickstats), per handled state: time.monotonic_ns() at the start
 # of the state callback (recv_ns), the state's stamp (stamp_ns), the time from there to the
@@ -122,6 +123,7 @@ class ControllerNode:
                                               T.qos(T.ACTIVE_GOAL))
         self.goal_status = GoalStatus(node)   # the answer to each goal (/ptc/goal_status)
         self.goal_msg = self.planning_msg = None   # the goal taken last / being planned
+        self.last_goal = (None, -1e9)   # (stamp, frame, pose), wall time of the last goal
         self.diag = Diagnostics(node, list(settings.joint_names), list(settings.actuator_names),
                                 fast=path.kind == 'cdr')
         self.reader = path.subscribe_states(node, topics['joint_states'], self.on_state,
@@ -156,6 +158,10 @@ class ControllerNode:
                           f't={self.last_t:.3f} s); no commands sent until one arrives')
 
     def on_goal(self, msg):
+        key, now = goal_key(msg), time.monotonic()   # ptc goal resends until answered:
+        if key == self.last_goal[0] and now - self.last_goal[1] < RESENT_GOAL:   # a copy
+            return
+        self.last_goal = (key, now)
         try:
             position, quat = goal_from_msg(msg)
         except ValueError as exc:

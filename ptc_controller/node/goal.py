@@ -31,6 +31,8 @@ from ptc_msgs_py.rosnode import ros_context
 
 ACCEPTED, REJECTED, USAGE, NO_CONTROLLER, NO_ANSWER = 0, 1, 2, 3, 4
 SETTLE_S = 1.0     # s after the controller is found: to get /clock and match /ptc/goal_status
+RESEND_S = 0.5     # s without an answer before the same goal is published again
+RESENDS = 4        # at most (2 s: within the controller's RESENT_GOAL window of 3 s)
 LEFT_GRACE_S = 0.5  # s an answer may still arrive after the subscriber has left
 
 
@@ -102,14 +104,24 @@ def send(client, args):
     return None, goal_status.goal_key(msg), msg
 
 
-def await_answer(client, key, timeout):
-    """(answer to the goal ``key`` or None, whether its subscriber had left meanwhile)."""
+def await_answer(client, msg, key, timeout):
+    """(answer to the goal ``key`` or None, whether its subscriber had left meanwhile).
+
+    The goal is published again every RESEND_S while unanswered, RESENDS times at most: a
+    reliable, volatile sample written when our writer had matched the controller's reader but
+    not yet the reverse is dropped by that reader for good (measured: 2 of ~25 calls got no
+    answer within 10-60 s). The controller ignores a copy identical (stamp, frame, pose) to
+    the goal it received last, within 3 s (RESENT_GOAL), so a goal is applied once."""
     deadline = time.monotonic() + timeout
     left = {'at': None}   # when the goal's subscriber was last seen gone
+    resend = {'at': time.monotonic() + RESEND_S, 'left': RESENDS}
 
     def done():
         if client.answer_to(key) is not None:
             return True
+        if resend['left'] and time.monotonic() >= resend['at']:
+            client.pub.publish(msg)
+            resend['at'], resend['left'] = time.monotonic() + RESEND_S, resend['left'] - 1
         if client.pub.get_subscription_count() > 0:
             left['at'] = None
             return False
@@ -152,6 +164,6 @@ def main(argv=None) -> int:
         code, key, msg = send(client, args)
         answer = left = None
         if code is None:
-            answer, left = await_answer(client, key, args.timeout)
+            answer, left = await_answer(client, msg, key, args.timeout)
         client.executor.shutdown(timeout_sec=0.5)
     return report(args, code, msg, answer, left)

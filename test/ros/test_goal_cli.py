@@ -13,6 +13,7 @@ import numpy as np
 
 from node_support import end_group, lines, run_cli, stamp
 from rosutil import PTC, wait_for
+from ptc_controller.node.goal import RESENDS
 from ptc_msgs_py import goal_status
 from ptc_msgs_py import topics as T
 
@@ -111,7 +112,9 @@ def test_goal_to_a_subscriber_that_never_answers_exits_4(probe):
     code, out, err = goal(*GOAL, timeout='2')
     assert code == 4, out + err
     assert 'outcome is unknown' in err
-    assert len(probe.received(T.GOAL.name)) == 1   # it was delivered, once
+    # delivered, and resent unanswered (RESENDS at most), every copy the same goal
+    copies = {goal_status.goal_key(m) for m in probe.received(T.GOAL.name)}
+    assert 1 <= len(probe.received(T.GOAL.name)) <= 1 + RESENDS and len(copies) == 1
 
 
 def test_controller_killed_after_accepting_still_reports_accepted(children, probe):

@@ -77,9 +77,10 @@ def test_sim_rejects_insane_commands_clamps_and_brakes_on_timeout(children, prob
     over = good.copy()
     over[0], over[1] = 25.0, -150.0           # two wheels between the limit and 10x
     t0 = time.monotonic()
-    # before its first valid command a lockstep sim holds time, whatever it receives
-    answer.then(('size', [1.0] * 8, 20))
-    answer.wait('size', 20, [sim])
+    # before its first valid command a lockstep sim holds time, whatever it receives (it
+    # publishes the held state once per wall second then, not at the loop's rate: 2 answers)
+    answer.then(('size', [1.0] * 8, 2))
+    answer.wait('size', 2, [sim])
     assert stamp(probe.latest(T.JOINT_STATES.name)) == 0.0
     # valid commands: time runs; then insane ones for 8 + 8 steps (32 ms < the 50 ms
     # timeout): the last valid command stays applied
@@ -123,7 +124,7 @@ def test_sim_rejects_insane_commands_clamps_and_brakes_on_timeout(children, prob
     c = answer.counts
     insane = c['size'] + c['nan'] + c['huge']
     # every insane command the responder sent is counted (the responder's count is exact)
-    assert insane == 36
+    assert insane == 2 + 8 + 8      # the phases 'size', 'nan', 'huge'
     wait_for(lambda: lines(sim, f'rejected commands {insane},'), 10, 'the final count')
     for words, key in (('expected 9', 'size'), ('non-finite', 'nan'), ('10x', 'huge'),
                        ('clamped to', 'over')):
