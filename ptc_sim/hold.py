@@ -7,9 +7,10 @@ cost every node a callback, so the held state is not republished at the loop's r
 once on entering the hold; once promptly for each newly matched /joint_states or /clock
 subscriber or /effort_controller/commands publisher (a controller or recorder that starts late
 gets its first state at once, and a controller's command writer that matches late gets a state
-to answer); every AWAIT_REPUBLISH while a goal seen on /goal_pose waits for the controller's
-answer on /ptc/goal_status (the controller starts a window, or rejects a goal out of reach, on
-the next state; at most AWAIT_MAX); otherwise once per HELD_REPUBLISH of wall time.
+to answer); once promptly for each goal seen on /goal_pose (the controller starts a window,
+or rejects a goal out of reach, on the next state) and once more, AWAIT_REPUBLISH after that,
+if the controller answered that state but not yet the goal (it saw the state before the goal;
+waited for at most AWAIT_MAX); otherwise once per HELD_REPUBLISH of wall time.
 """
 import time
 
@@ -28,6 +29,7 @@ class HeldState:
         self.sim = sim
         self.endpoints = None      # matched counts at the last check
         self.last = None           # wall time of the last publication
+        self.followed = True       # the follow-up state of the last goal seen was sent
 
     def matched(self):
         sim = self.sim
@@ -46,7 +48,15 @@ class HeldState:
         sent = sim.goal_sent_at
         if sent is not None and now - sent > AWAIT_MAX:
             sim.goal_sent_at = sent = None
-        return sent is not None and (sent > self.last or now - self.last >= AWAIT_REPUBLISH)
+        if sent is None:
+            return False
+        if sent > self.last:       # a goal arrived since the last publication
+            self.followed = False
+            return True
+        if not self.followed and sim.answered and now - self.last >= AWAIT_REPUBLISH:
+            self.followed = True   # answered without the goal: it came after the state
+            return True
+        return False
 
     def wait(self, executor, stop):
         """Serve callbacks, publishing the held state when due, until time may run and the

@@ -57,7 +57,7 @@ from ptc_msgs_py.tickstats import TickStats
 STALE_STATE = 0.02  # s of sim time on /clock without a valid state -> stale
 RESTART_JUMP = 1.0      # s of sim time: a larger backwards stamp jump is a new sim run
 RESTART_SILENCE = 0.5   # wall s without a valid state, then any backwards stamp is one too
-RESENT_GOAL = 3.0       # wall s: a goal identical to the last one received sooner is a resend
+RESENT_GOAL = 3.0       # wall s: a stamped goal identical to the last one sooner: a resend
 STEP_PARTS = ('model', 'tasks', 'hierarchy', 'mapping')   # StepResult.timings in --stats
 # --stats FILE (ptc_msgs_py.tickstats), per handled state: time.monotonic_ns() at the start
 # of the state callback (recv_ns), the state's stamp (stamp_ns), the time from there to the
@@ -159,7 +159,8 @@ class ControllerNode:
 
     def on_goal(self, msg):
         key, now = goal_key(msg), time.monotonic()   # ptc goal resends until answered:
-        if key == self.last_goal[0] and now - self.last_goal[1] < RESENT_GOAL:   # a copy
+        if (key == self.last_goal[0] and now - self.last_goal[1] < RESENT_GOAL
+                and key[0] != '0.000000000'):   # a copy (zero stamps: every goal counts)
             return
         self.last_goal = (key, now)
         try:

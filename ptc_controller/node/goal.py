@@ -32,7 +32,8 @@ from ptc_msgs_py.rosnode import ros_context
 ACCEPTED, REJECTED, USAGE, NO_CONTROLLER, NO_ANSWER = 0, 1, 2, 3, 4
 SETTLE_S = 1.0     # s after the controller is found: to get /clock and match /ptc/goal_status
 RESEND_S = 0.5     # s without an answer before the same goal is published again
-RESENDS = 4        # at most (2 s: within the controller's RESENT_GOAL window of 3 s)
+RESEND_UNSTAMPED_S = 2.0   # the same for a goal stamped 0 (a sim holding t = 0): not deduplicated
+RESENDS = 4        # at most (2 s for a stamped goal: within the controller's 3 s RESENT_GOAL)
 LEFT_GRACE_S = 0.5  # s an answer may still arrive after the subscriber has left
 
 
@@ -111,17 +112,21 @@ def await_answer(client, msg, key, timeout):
     reliable, volatile sample written when our writer had matched the controller's reader but
     not yet the reverse is dropped by that reader for good (measured: 2 of ~25 calls got no
     answer within 10-60 s). The controller ignores a copy identical (stamp, frame, pose) to
-    the goal it received last, within 3 s (RESENT_GOAL), so a goal is applied once."""
+    the goal it received last, within 3 s (RESENT_GOAL), so a goal is applied once -- except
+    a goal stamped 0 (a lockstep sim holding t = 0), which it cannot tell from a new goal:
+    that one is resent only after RESEND_UNSTAMPED_S (an idle, holding controller answers in
+    tens of ms), so a copy reaches the controller only if the first was lost."""
     deadline = time.monotonic() + timeout
     left = {'at': None}   # when the goal's subscriber was last seen gone
-    resend = {'at': time.monotonic() + RESEND_S, 'left': RESENDS}
+    period = RESEND_S if key[0] != '0.000000000' else RESEND_UNSTAMPED_S
+    resend = {'at': time.monotonic() + period, 'left': RESENDS}
 
     def done():
         if client.answer_to(key) is not None:
             return True
         if resend['left'] and time.monotonic() >= resend['at']:
             client.pub.publish(msg)
-            resend['at'], resend['left'] = time.monotonic() + RESEND_S, resend['left'] - 1
+            resend['at'], resend['left'] = time.monotonic() + period, resend['left'] - 1
         if client.pub.get_subscription_count() > 0:
             left['at'] = None
             return False

@@ -64,16 +64,17 @@ def test_accepted_goal_reports_its_window_and_the_hold_does_not_flood(children, 
     moving = ns[ns > 0]
     assert len(moving) > 200 and (np.diff(moving) > 0).all() and (moving % 2_000_000 == 0).all()
     # held copies (ptc_sim.hold): one on entering the hold, one per newly matched endpoint
-    # (probe, recorder-less: the controller's 2, this goal's /clock reader: <= 6 with slack),
-    # one per wall second held, one every 20 ms while the goal waited for its answer (1-3
-    # measured); before issue 20 the sim republished at the loop's rate, hundreds per second
+    # (probe, the controller's 2, this goal's /clock reader: <= 6 with slack), one per wall
+    # second held, two per copy of the goal (ptc goal resends a lost one, RESENDS at most);
+    # before issue 20 the sim republished at the loop's rate, hundreds per second
     ctl.stop()
     sim.stop()
     (summary,) = lines(sim, 'held state published')
     published = int(summary.split('held state published ')[1].split()[0])
     print(f'\nheld state: {held} copies received by the probe, {published} published in '
           f'{held_s:.1f} s of hold')
-    assert 1 <= held <= published <= 1 + 6 + held_s / 1.0 + 5, (held, published, held_s)
+    bound = 1 + 6 + held_s / 1.0 + 2 * (1 + RESENDS)
+    assert 1 <= held <= published <= bound, (held, published, held_s)
 
 
 def test_far_goal_is_rejected_with_the_controllers_reason(children, probe):
