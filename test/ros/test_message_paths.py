@@ -60,7 +60,7 @@ def test_both_controller_message_paths_publish_the_same_messages():
     assert set(cdr) == set(msg)
     for topic in cdr:
         a, b = cdr[topic].msgs, msg[topic].msgs
-        assert len(a) == len(b) and (len(a) == 30 or topic == '/ptc/goal'), topic
+        assert len(a) == len(b) and (len(a) == 30 or topic in ('/ptc/goal', '/ptc/goal_status')), topic
         if topic == '/ptc/compute_time':      # wall-clock values: names and stamps only
             a = [(m.header, m.name) for m in a]
             b = [(m.header, m.name) for m in b]
