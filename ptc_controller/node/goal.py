@@ -8,7 +8,9 @@ taken for it). It returns as soon as the outcome is known; every wait is a condi
 deadline, never a fixed sleep.
 
 Exit codes:
-  0  accepted: prints t_i and t_f of the goal's window
+  0  accepted: prints t_i and t_f of the goal's window; also 0 when the subscriber is not a
+     ptc controller (nothing publishes /ptc/goal_status, e.g. ``ros2 topic echo``): the goal
+     was delivered (acknowledged by every subscriber), and that is all that can be known
   1  rejected: prints the controller's reason
   2  usage error (bad arguments)
   3  no controller listening: nothing subscribed to /goal_pose within --timeout
@@ -30,6 +32,7 @@ from ptc_msgs_py.conversions import fill_pose
 from ptc_msgs_py.rosnode import ros_context
 
 ACCEPTED, REJECTED, USAGE, NO_CONTROLLER, NO_ANSWER = 0, 1, 2, 3, 4
+DELIVERED = 0      # to subscribers that are not ptc controllers (interface.md: 0 once got)
 SETTLE_S = 1.0     # s after the controller is found: to get /clock and match /ptc/goal_status
 RESEND_S = 0.5     # s without an answer before the same goal is published again
 RESEND_UNSTAMPED_S = 2.0   # the same for a goal stamped 0 (a sim holding t = 0): not deduplicated
@@ -102,7 +105,17 @@ def send(client, args):
     if client.clock is not None:
         msg.header.stamp = client.clock
     client.pub.publish(msg)
+    if client.status.get_publisher_count() == 0:     # no ptc controller: plain delivery
+        acked = client.pub.wait_for_all_acked(
+            rclpy_duration(max(deadline - time.monotonic(), 0.0)))
+        return (DELIVERED if acked else NO_ANSWER), 'delivered', msg
     return None, goal_status.goal_key(msg), msg
+
+
+def rclpy_duration(seconds):
+    # deferred: rclpy.duration is only needed on the plain-delivery path
+    from rclpy.duration import Duration
+    return Duration(nanoseconds=int(seconds * 1e9))
 
 
 def await_answer(client, msg, key, timeout):
@@ -146,6 +159,14 @@ def report(args, code, msg, answer, left):
               file=sys.stderr)
         return NO_CONTROLLER
     sent = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    if answer is None and code is not None:          # plain delivery (send)
+        if code == DELIVERED:
+            print(f'ptc goal: delivered {where} to {args.topic} (no ptc controller answers on '
+                  f'{T.GOAL_STATUS.name}: not a ptc controller?)')
+        else:
+            print(f'ptc goal: sent {where}, but its subscriber did not acknowledge it within '
+                  f'{args.timeout:.1f} s', file=sys.stderr)
+        return code
     if answer is None:
         why = ('the subscriber left before answering (controller stopped?)' if left else
                f'no answer on {T.GOAL_STATUS.name} within {args.timeout:.1f} s')

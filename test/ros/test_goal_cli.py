@@ -108,8 +108,20 @@ def test_goal_without_a_controller_exits_3():
     assert 'no controller listening' in err
 
 
-def test_goal_to_a_subscriber_that_never_answers_exits_4(probe):
-    probe.subscribe(T.GOAL, keep='all')      # a subscriber, but no controller
+def test_goal_to_a_plain_subscriber_exits_0_once_delivered(probe):
+    """interface.md: 0 once a subscriber got it -- a subscriber that is no ptc controller
+    (nothing publishes /ptc/goal_status) gets the goal once, acknowledged, exit 0."""
+    probe.subscribe(T.GOAL, keep='all')
+    code, out, err = goal(*GOAL, timeout='10')
+    assert code == 0, out + err
+    assert 'delivered' in out and 'not a ptc controller' in out
+    wait_for(lambda: len(probe.received(T.GOAL.name)) >= 1, 10.0, 'the goal at the probe')
+    assert len(probe.received(T.GOAL.name)) == 1
+
+
+def test_goal_to_a_controller_that_never_answers_exits_4(probe):
+    probe.subscribe(T.GOAL, keep='all')      # a subscriber and an answer topic, no answer
+    probe.publisher(T.GOAL_STATUS)
     code, out, err = goal(*GOAL, timeout='2')
     assert code == 4, out + err
     assert 'outcome is unknown' in err
