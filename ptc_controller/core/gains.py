@@ -162,7 +162,10 @@ class GainSet:
 def load_gain_set(name, t_s=None, params_file=None):
     """Read one gain set; t_s from the argument, else controller.yaml, else Gains' default."""
     path = gains_path(name)
-    data = read_yaml(path)
+    try:
+        data = read_yaml(path)
+    except ValueError as exc:    # name the setting: the file came from 'gains' (or --gains)
+        raise ValueError(f'gains {str(name)!r}: {exc}') from None
     known = {f.name for f in fields(Gains)} - {'t_s'}
     unknown = sorted(set(data) - known - set(META_KEYS))
     if unknown:
