@@ -13,7 +13,8 @@ Safety rules (README "Safety and bad input"):
   wall seconds without a valid state, is a new simulator run: the controller resets and
   holds the pose it finds (a goal still pending is dropped);
 - a goal whose position is out of reach (PredefinedTimeController.goal_problem) is rejected;
-- ``--reach goal_aware`` (issue 13; default ``paper``: unchanged): a goal passing that check is
+- the goal-aware reach (issue 13; controller.yaml's ``reach``, ``--reach``; ``paper`` = the
+  paper's reach exactly): a goal passing that check is
   planned (IK q*, path, feasibility: ``controller.plan_goal``, 30-500 ms) on a worker thread
   (node/goal_planner.py) from the state of the tick that saw it, while the loop keeps
   holding/tracking the previous goal. The first state after the plan arrives starts the window
@@ -86,10 +87,11 @@ def parse_args(argv):
                          f'{REJECT_FACTOR:g}x it is withheld, never published')
     ap.add_argument('--no-posture', action='store_true',
                     help="drop the null-space posture/damping level (the paper's two levels only)")
-    ap.add_argument('--reach', choices=REACH_MODES, default='paper',
-                    help="paper = the paper's reach (default); goal_aware = issue 13: each goal "
-                         'planned (IK goal configuration q*, joint path, feasibility) on a worker '
-                         'thread, q* published on /ptc/goal_configuration')
+    ap.add_argument('--reach', choices=REACH_MODES, default=None,
+                    help="goal_aware (controller.yaml's default) = each goal planned (IK goal "
+                         'configuration q*, joint TBG path, feasibility) off the control path, '
+                         "q* published on /ptc/goal_configuration; paper = the paper's reach "
+                         'exactly (Section 5)')
     ap.add_argument('--diagnostics-every', type=int, default=1,
                     help='publish diagnostics every N control ticks (default 1 = every tick)')
     add_loop_arguments(ap, 'cdr = pre-serialized command/diagnostics and a raw /joint_states '
@@ -367,10 +369,11 @@ class ControllerNode:
 def build_controller(args):
     """Settings from YAML + command line -> (settings, PredefinedTimeController)."""
     settings = load_settings(params_file=args.params, controller=args.controller,
-                             gains=args.gains, model_scale=args.model_scale, t_s=args.t_s)
+                             gains=args.gains, model_scale=args.model_scale, t_s=args.t_s,
+                             reach=args.reach)
     model = RobotModel(inertia_scale=settings.model_scale)
     controller = PredefinedTimeController(model, settings.gains, kind=settings.controller,
-                                          posture=not args.no_posture, reach=args.reach)
+                                          posture=not args.no_posture, reach=settings.reach)
     return settings, controller
 
 
@@ -395,7 +398,7 @@ def main(argv=None) -> int:
         print(f'ptc controller: refusing to start: {exc}', file=sys.stderr)
         return 2
     rt_note = apply_scheduling(args)
-    if args.reach == 'goal_aware':   # the planner thread yields the GIL within a tick
+    if settings.reach == 'goal_aware':   # the planner thread yields the GIL within a tick
         sys.setswitchinterval(GIL_SWITCH_S)
     with ros_context('ptc_controller', args=['ptc_controller'] + ros_args,
                      parameter_overrides=[Parameter('use_sim_time', value=True)]) as node:
@@ -407,7 +410,8 @@ def main(argv=None) -> int:
         settle_before_loop(node.get_logger(), rt_note)
         g = settings.gains
         node.get_logger().info(
-            f'ptc controller: {settings.controller}, reach {args.reach}, gains {settings.gains_name} '
+            f'ptc controller: {settings.controller}, reach {settings.reach}, '
+            f'gains {settings.gains_name} '
             f'(t_s={g.t_s} s, k_fr={g.k_fr}, k1={g.k1}, k2={g.k2}), model scale '
             f'{settings.model_scale}; holding the start pose until a goal arrives')
         while not stop:

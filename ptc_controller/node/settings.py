@@ -6,6 +6,7 @@ from pathlib import Path
 
 from ptc_controller.core import paths
 from ptc_controller.core.robot import ACTUATOR_NAMES
+from ptc_controller.core.controller import REACH_MODES
 from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, read_yaml, load_gain_set
 from ptc_controller.core.robot import JOINT_NAMES
 
@@ -24,6 +25,7 @@ class Settings:
     gains_path: Path = None
     gains_provenance: object = None
     params_path: Path = None
+    reach: str = 'goal_aware'
     extra: dict = field(default_factory=dict)
 
     @property
@@ -38,18 +40,22 @@ def _check_names(key, value, expected):
     return tuple(value)
 
 
-def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None):
+def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None,
+                  reach=None):
     """controller.yaml merged with command-line overrides (None = keep the file's value)."""
     path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
     data = read_yaml(path)
     allowed = {'controller', 'gains', 't_s', 'model_scale', 'topics', 'joint_names',
-               'actuator_names'}
+               'actuator_names', 'reach'}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ValueError(f'{path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
     kind = controller if controller is not None else data.get('controller', 'stc')
     if kind not in CONTROLLER_KINDS:
         raise ValueError(f'controller must be one of {CONTROLLER_KINDS}, got {kind!r}')
+    reach = reach if reach is not None else data.get('reach', 'goal_aware')
+    if reach not in REACH_MODES:
+        raise ValueError(f'reach must be one of {REACH_MODES}, got {reach!r}')
     scale = model_scale if model_scale is not None else data.get('model_scale', 1.0)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (
             math.isfinite(scale) and scale > 0.0):
@@ -67,4 +73,4 @@ def load_settings(params_file=None, controller=None, gains=None, model_scale=Non
     acts = _check_names('actuator_names', data.get('actuator_names', list(ACTUATOR_NAMES)),
                         ACTUATOR_NAMES)
     return Settings(kind, str(gains_name), gain_set.gains, float(scale), dict(topics), joints,
-                    acts, gain_set.path, gain_set.provenance, path)
+                    acts, gain_set.path, gain_set.provenance, path, reach)

@@ -26,10 +26,10 @@ DEMO_TIMEOUT_S = 900.0
 # 1e-3 target the README states for the demo.
 DEFAULT_TF = dict(e_p=0.01e-3, e_q=5e-5)              # README 0.0015 mm / 1e-5 (x7, x6)
 DEFAULT_AFTER = dict(e_p=0.02e-3, e_q=1e-4)           # README 0.00369 mm / 2.07e-5 (x5, x5)
-# README: "arm_joint_2 crosses its hard limit by about 0.05 rad" (table: 0.0495 rad) -- a
-# known defect (issue 13 will change it): this test documents what is measured, +-0.01 rad.
-J2_CROSSING_BAND = (0.04, 0.06)
-# README: "arm joints reach about 7 rad/s at the singular start" (measured 7.25).
+# README: with the goal-aware reach (the default, issue 13) no hard limit is crossed; the
+# paper's reach crossed arm_joint_2's by 0.0495 rad here (its joint-limit PD sags under the
+# 0.8 model). README: "arm joints reach about 7 rad/s at the singular start" (measured 7.26
+# with the goal-aware reach, 7.25 with the paper's): a known defect this test documents.
 ARM_SPEED_BAND = (6.0, 8.5)
 # README table, case1 (paper gains, perfect model): 0.00228 mm / 3.88e-07, max after t_f
 # 0.00228 mm / 7.54e-07: allowed ~4x / ~5x.
@@ -108,19 +108,16 @@ def test_default_demo_controller_report_agrees_with_the_judge(default_demo):
     assert m['goal_e_p_tf_m'] == pytest.approx(j['e_p_tf'], abs=AGREE)
 
 
-def test_default_demo_crosses_arm_joint_2_limit_as_the_readme_says(default_demo):
-    """Documents today's measured defect (README: "arm_joint_2 crosses its hard limit by
-    about 0.05 rad"; issue 13 will change it, and then this test with it) and the other
-    figures the README states for the default run."""
+def test_default_demo_crosses_no_limit_and_its_speed_is_what_the_readme_says(default_demo):
+    """The goal-aware default (README: no hard limit crossed in case 3 with the derived
+    gains) and the measured defect it keeps (about 7 rad/s at the singular start)."""
     j, m = default_demo['judged'], default_demo['metrics']
     crossing = j['crossing']
     arm_speed = float(np.abs(j['qd'][:, 3:8]).max())
     print(f"\ndefault demo: hard-limit crossing {crossing}, peak arm speed {arm_speed:.2f} "
           f"rad/s, peak applied torque {np.abs(j['applied']).max():.2f} N m")
-    assert J2_CROSSING_BAND[0] <= crossing['arm_joint_2'] <= J2_CROSSING_BAND[1]
-    assert all(v == 0.0 for k, v in crossing.items() if k != 'arm_joint_2')
-    assert m['hard_limit_crossed'] is True
-    assert m['hard_limit_crossing_rad'][1] == pytest.approx(crossing['arm_joint_2'], abs=1e-12)
+    assert not any(crossing.values()), crossing
+    assert m['hard_limit_crossed'] is False
     assert ARM_SPEED_BAND[0] <= arm_speed <= ARM_SPEED_BAND[1]
     assert np.abs(j['applied']).max() <= 20.0          # within the actuator limit
 
