@@ -14,13 +14,15 @@ Safety rules (README "Safety and bad input"):
   holds the pose it finds (a goal still pending is dropped);
 - a goal whose position is out of reach (PredefinedTimeController.goal_problem) is rejected;
 - ``--reach goal_aware`` (issue 13; default ``paper``: unchanged): a goal passing that check is
-  planned (IK q*, path, feasibility: ``controller.plan_goal``, 30-500 ms) on a worker thread
-  (node/goal_planner.py) from the state of the tick that saw it, while the loop keeps
+  planned (IK q*, path, feasibility: ``controller.plan_goal``, 30-500 ms) in a worker process
+  (``--planner process``, the default) or thread (``--planner thread``; node/goal_planner.py)
+  from the state of the tick that saw it, while the loop keeps
   holding/tracking the previous goal. The first state after the plan arrives starts the window
   (t_i = its stamp) with the plan and publishes /ptc/goal_configuration (q*, stamp t_i,
   latched); an 'unreachable' plan is rejected with its reason and the previous goal kept;
   'buffer'/'singular'/infeasible plans are accepted with the plan's message as a warning. A
-  newer goal supersedes one still being planned;
+  newer goal supersedes one still being planned; a goal whose planner failed (its worker
+  process died: reported, restarted once) is rejected with that reason;
 - a torque the simulator would reject (non-finite, or beyond core.robot.REJECT_FACTOR x
   --torque-limit)
   is never published: the command is withheld (the simulator brakes) and the controller
@@ -43,7 +45,7 @@ from ptc_controller.core.controller import REACH_MODES, PredefinedTimeController
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.diagnostics import Diagnostics
-from ptc_controller.node.goal_planner import GIL_SWITCH_S, GoalPlanner
+from ptc_controller.node.goal_planner import GIL_SWITCH_S, PLANNERS, PlannerFailure, make_planner
 from ptc_controller.node.settings import load_settings
 from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
@@ -86,8 +88,11 @@ def parse_args(argv):
                     help="drop the null-space posture/damping level (the paper's two levels only)")
     ap.add_argument('--reach', choices=REACH_MODES, default='paper',
                     help="paper = the paper's reach (default); goal_aware = issue 13: each goal "
-                         'planned (IK goal configuration q*, joint path, feasibility) on a worker '
-                         'thread, q* published on /ptc/goal_configuration')
+                         'planned (IK goal configuration q*, joint path, feasibility) off the '
+                         'control path, q* published on /ptc/goal_configuration')
+    ap.add_argument('--planner', choices=PLANNERS, default='process',
+                    help='goal_aware: where goals are planned: process = a worker process '
+                         '(default; shares no GIL with the loop), thread = a worker thread')
     ap.add_argument('--diagnostics-every', type=int, default=1,
                     help='publish diagnostics every N control ticks (default 1 = every tick)')
     add_loop_arguments(ap, 'cdr = pre-serialized command/diagnostics and a raw /joint_states '
@@ -108,7 +113,7 @@ class ControllerNode:
     """
 
     def __init__(self, node, controller, settings, diagnostics_every=1, stats=None,
-                 fast_io=False, torque_limit=TORQUE_LIMIT_NM):
+                 fast_io=False, torque_limit=TORQUE_LIMIT_NM, planner='process'):
         self.node, self.controller, self.settings = node, controller, settings
         self.log = Throttle(node.get_logger())
         self.t_s = settings.gains.t_s
@@ -136,12 +141,15 @@ class ControllerNode:
         self.withheld = 0
         self.restarts = 0
         self.stats = TickStats(stats, 'controller', STATS_SERIES) if stats else None
-        # goal-aware reach: plans off the control path (only then the extra topic and thread)
+        # goal-aware reach: plans off the control path (only then the extra topic and planner)
         self.planner = self.pub_goal_configuration = None
+        self.goal_recv_ns = 0
+        self.plan_events = []            # --stats: one dict per planned goal taken
         if getattr(controller, 'reach', 'paper') == 'goal_aware':
             self.pub_goal_configuration = node.create_publisher(
                 JointState, T.GOAL_CONFIGURATION.name, T.qos(T.GOAL_CONFIGURATION))
-            self.planner = GoalPlanner(controller)
+            self.planner = make_planner(controller, planner,
+                                        report=node.get_logger().error)
 
     # ---- input -------------------------------------------------------------------------
     def on_clock(self, msg):
@@ -159,6 +167,7 @@ class ControllerNode:
             self.log.warn(f'goal:{getattr(exc, "kind", "other")}', f'rejected goal: {exc}')
             return
         self.pending_goal = (position, quat, msg)
+        self.goal_recv_ns = time.monotonic_ns()
 
     def on_state(self, data):
         """One tick: read and check the state, step, publish the command, then diagnostics."""
@@ -306,16 +315,25 @@ class ControllerNode:
         start the window of a plan that has arrived (t_i = t)."""
         goal = self.take_pending_goal(q) if self.pending_goal is not None else None
         if goal is not None:
-            self.planner.submit(goal, *goal, q, qd)
+            self.planner.submit(goal + (self.goal_recv_ns,), *goal, q, qd)
         done = self.planner.take()
         if done is not None:
             self.start_planned(t, *done)
 
     def start_planned(self, t, job, plan, error):
-        position, quat = job
+        position, quat, recv_ns = job
+        if self.stats is not None:
+            self.plan_events.append(dict(
+                recv_ns=recv_ns, taken_ns=time.monotonic_ns(), t=t,
+                wall_s=None if plan is None else plan.wall_s, error=error is not None,
+                accepted=plan is not None and plan.accepted))
         log = self.node.get_logger()
         where = (f'p=({position[0]:.4f}, {position[1]:.4f}, {position[2]:.4f}) '
                  f'Q=({quat[0]:.4f}, {quat[1]:.4f}, {quat[2]:.4f}, {quat[3]:.4f})')
+        if isinstance(error, PlannerFailure):
+            log.error(f'goal {where} rejected: the goal planner failed ({error}); keeping the '
+                      'previous goal')
+            return
         if error is not None:
             log.warning(f'goal {where} rejected: planning failed ({error!r}); keeping the '
                         'previous goal')
@@ -333,6 +351,14 @@ class ControllerNode:
         else:
             log.warning(f'{plan.message}: ' + self._accepted_line(t, position, quat, t_f, note))
 
+
+
+def planner_note(ctl):
+    """' (planner: process, pid N)' for the start line of a goal-aware node, else ''."""
+    if ctl.planner is None:
+        return ''
+    pid = getattr(ctl.planner, 'pid', None)
+    return f' (planner: {ctl.planner.kind}' + (f', pid {pid})' if pid else ')')
 
 
 def build_controller(args):
@@ -366,19 +392,21 @@ def main(argv=None) -> int:
         print(f'ptc controller: refusing to start: {exc}', file=sys.stderr)
         return 2
     rt_note = apply_scheduling(args)
-    if args.reach == 'goal_aware':   # the planner thread yields the GIL within a tick
+    if args.reach == 'goal_aware' and args.planner == 'thread':   # it yields the GIL soon
         sys.setswitchinterval(GIL_SWITCH_S)
     with ros_context('ptc_controller', args=['ptc_controller'] + ros_args,
                      parameter_overrides=[Parameter('use_sim_time', value=True)]) as node:
         ctl = ControllerNode(node, controller, settings, args.diagnostics_every, args.stats,
-                             fast_io=args.messages, torque_limit=args.torque_limit)
+                             fast_io=args.messages, torque_limit=args.torque_limit,
+                             planner=args.planner)
         executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)
         spin = make_spin(node, executor, args, settings)
         settle_before_loop(node.get_logger(), rt_note)
         g = settings.gains
         node.get_logger().info(
-            f'ptc controller: {settings.controller}, reach {args.reach}, gains {settings.gains_name} '
+            f'ptc controller: {settings.controller}, reach {args.reach}{planner_note(ctl)}, '
+            f'gains {settings.gains_name} '
             f'(t_s={g.t_s} s, k_fr={g.k_fr}, k1={g.k1}, k2={g.k2}), model scale '
             f'{settings.model_scale}; holding the start pose until a goal arrives')
         while not stop:
@@ -388,7 +416,8 @@ def main(argv=None) -> int:
                                f'commands, {ctl.restarts} simulator restarts')
         if ctl.stats is not None:
             ctl.stats.write(dict(ticks=ctl.ticks, rejected_states=ctl.rejected_states,
-                                 diagnostics_every=ctl.every))
+                                 diagnostics_every=ctl.every, plan_events=ctl.plan_events,
+                                 planner=getattr(ctl.planner, 'kind', None)))
         if ctl.planner is not None:
             ctl.planner.close()
         executor.shutdown(timeout_sec=1.0)

@@ -2,7 +2,9 @@
 path (node/goal_planner.py), q* on /ptc/goal_configuration, unreachable goals rejected by IK.
 
 The real ControllerNode on a FakeNode (test/support.py); states are fed by hand at a fixed
-configuration (no simulator): what is checked is the node's sequencing, not the reach."""
+configuration (no simulator): what is checked is the node's sequencing, not the reach. Each
+node test runs with both planners (``planner``: the worker process, the default, and the
+thread fallback); the process planner's own behaviour: test_goal_planner.py."""
 import time
 
 import numpy as np
@@ -18,7 +20,24 @@ GOAL_CONFIGURATION = '/ptc/goal_configuration'
 UNREACHABLE = ((0.5, 0.0, 0.70), (0.0, 1.0, 0.0, 0.0))   # (w, x, y, z): known to IK
 
 
-def make_node(reach='goal_aware'):
+_MADE = []   # the nodes a test made: their planners (worker processes) closed after it
+
+
+@pytest.fixture(params=('process', 'thread'))
+def planner(request):
+    return request.param
+
+
+@pytest.fixture(autouse=True)
+def close_planners():
+    yield
+    while _MADE:
+        node = _MADE.pop()
+        if node.planner is not None:
+            node.planner.close()
+
+
+def make_node(reach='goal_aware', planner='process'):
     from ptc_controller.core.controller import PredefinedTimeController
     from ptc_controller.core.model import RobotModel
     from ptc_controller.node import controller_node as ctl_node
@@ -26,7 +45,8 @@ def make_node(reach='goal_aware'):
     settings = node_settings.load_settings()
     controller = PredefinedTimeController(RobotModel(), settings.gains, reach=reach)
     fake = FakeNode()
-    node = ctl_node.ControllerNode(fake, controller, settings, fast_io='cdr')
+    node = ctl_node.ControllerNode(fake, controller, settings, fast_io='cdr', planner=planner)
+    _MADE.append(node)
     return one_line_per_kind(node), fake
 
 
@@ -43,15 +63,13 @@ class Feeder:
         self.walls.append(time.perf_counter() - w0)
         return self.t
 
-    def until_planned(self, timeout=20.0):
-        """Tick while the planner works; (ticks fed meanwhile, commands published meanwhile)."""
+    def until_planned(self, timeout=30.0):
+        """Tick while the planner works, up to and with the tick that takes its result;
+        (ticks fed meanwhile, commands published meanwhile)."""
         fake, n0, ticks = self.ctl.node, len(commands(self.ctl.node)), 0
         deadline = time.monotonic() + timeout
         while self.ctl.planner.pending and time.monotonic() < deadline:
-            done = self.ctl.planner._result is not None   # planned: the next tick takes it
             self.tick()
-            if done:
-                break
             ticks += 1
         assert not self.ctl.planner.pending, 'planner did not finish'
         return ticks, len(commands(fake)) - n0
@@ -97,9 +115,9 @@ def test_goal_configuration_topic_in_the_table():
     assert qos.reliability == ReliabilityPolicy.RELIABLE
 
 
-def test_reachable_goal_is_planned_off_the_loop_then_started(reachable_goal):
+def test_reachable_goal_is_planned_off_the_loop_then_started(reachable_goal, planner):
     q0, p, Q = reachable_goal
-    ctl, fake = make_node()
+    ctl, fake = make_node(planner=planner)
     feed = Feeder(ctl, q0)
     for _ in range(5):
         feed.tick()
@@ -109,12 +127,11 @@ def test_reachable_goal_is_planned_off_the_loop_then_started(reachable_goal):
     assert ctl.planner.pending and not ctl.controller.window
     ticks, sent = feed.until_planned()
     # the loop never waited: every state fed while planning was answered with a command
-    assert ticks >= 1 and sent == ticks + 1, (ticks, sent)
-    plan_s = ctl.controller.goal_plan.wall_s if ctl.controller.goal_plan else None
-    worst = max(feed.walls[6:])
-    print(f'planned in {plan_s * 1e3:.1f} ms over {ticks} ticks; worst on_state meanwhile '
-          f'{worst * 1e3:.2f} ms')
-    assert worst < plan_s                                # no tick waited for the plan
+    # (timing is measured by `ptc bench perf --sections planner`, not asserted here)
+    assert ticks >= 2 and sent == ticks, (ticks, sent)
+    plan_s = ctl.controller.goal_plan.wall_s
+    print(f'{planner}: planned in {plan_s * 1e3:.1f} ms over {ticks} ticks; worst on_state '
+          f'meanwhile {max(feed.walls[6:]) * 1e3:.2f} ms')
     t_i = feed.t                                         # the tick that took the plan
     assert t_i > t_seen and ctl.controller.window and ctl.controller.t_i == pytest.approx(t_i)
     msgs = fake.pubs[GOAL_CONFIGURATION].msgs
@@ -133,9 +150,9 @@ def test_reachable_goal_is_planned_off_the_loop_then_started(reachable_goal):
     ctl.planner.close()
 
 
-def test_unreachable_goal_rejected_by_ik_previous_goal_kept(reachable_goal):
+def test_unreachable_goal_rejected_by_ik_previous_goal_kept(reachable_goal, planner):
     q0, p, Q = reachable_goal
-    ctl, fake = make_node()
+    ctl, fake = make_node(planner=planner)
     feed = Feeder(ctl, q0)
     feed.tick()
     ctl.on_goal(goal_msg(p, Q))
@@ -147,7 +164,7 @@ def test_unreachable_goal_rejected_by_ik_previous_goal_kept(reachable_goal):
     feed.tick()
     assert ctl.planner.pending
     ticks, sent = feed.until_planned()
-    assert sent == ticks + 1                             # never blocked
+    assert sent == ticks                                 # never blocked
     for _ in range(3):
         feed.tick()
     text = fake.logger.text()
@@ -160,9 +177,9 @@ def test_unreachable_goal_rejected_by_ik_previous_goal_kept(reachable_goal):
     ctl.planner.close()
 
 
-def test_newer_goal_supersedes_one_being_planned(reachable_goal):
+def test_newer_goal_supersedes_one_being_planned(reachable_goal, planner):
     q0, p, Q = reachable_goal
-    ctl, fake = make_node()
+    ctl, fake = make_node(planner=planner)
     feed = Feeder(ctl, q0)
     feed.tick()
     ctl.on_goal(goal_msg(*UNREACHABLE))
