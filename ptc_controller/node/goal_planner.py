@@ -188,6 +188,7 @@ class ProcessGoalPlanner:
         self._result = None        # (seq, job, plan, error) finished, not yet taken
         self._restarts = self._restarts_left = restarts
         self.failures = 0          # worker processes that died
+        self.answers = 0           # plans the workers delivered (superseded ones too)
         self.broken = None         # why there is no worker any more (goals then rejected)
         self.ready = False         # the worker built its model (and it is the controller's)
         self.worker = None         # the subprocess.Popen of the worker
@@ -299,6 +300,7 @@ class ProcessGoalPlanner:
             self.ready = self.worker is not None
         elif msg[0] == 'done' and self._inflight is not None and msg[1] == self._inflight[0]:
             (seq, job), self._inflight = self._inflight, None
+            self.answers += 1
             self._restarts_left = self._restarts      # this worker works
             if seq == self._seq:                      # not superseded meanwhile
                 self._result = (seq, job, msg[2], msg[3])
@@ -345,10 +347,10 @@ class ProcessGoalPlanner:
             if entry is not None and entry[0] == self._seq:
                 self._result = (entry[0], entry[1], None, PlannerFailure(why))
         self._inflight = self._queued = None
-        self._say(why)
+        self._say(why, force=True)                    # said once: never throttled away
 
-    def _say(self, text):
+    def _say(self, text, force=False):
         now = time.monotonic()
-        if now - self._reported >= REPORT_PERIOD_S:
+        if force or now - self._reported >= REPORT_PERIOD_S:
             self._reported = now
             self._report(text)
