@@ -23,6 +23,8 @@ changes (os.getppid() polled every PARENT_POLL_S, for a parent that died while a
 still holds the pipe), or by a signal (the node ends it by its pid). It ignores SIGINT: a
 terminal's Ctrl-C reaches the whole process group, and the node decides when it ends. Its
 stdout is the protocol's: anything a library prints goes to stderr (the node's log) instead.
+It runs at niceness NICE: planning is background work, and on a machine with fewer free cores
+than busy processes the scheduler then prefers the control loop's threads to it.
 """
 import hashlib
 import os
@@ -37,6 +39,7 @@ import numpy as np
 
 HEADER = struct.Struct('<I')
 PARENT_POLL_S = 0.25
+NICE = 10   # the worker's niceness: the 500 Hz loop (and the simulator) win a contended CPU
 MODULE = 'ptc_controller.node.goal_worker'
 
 
@@ -159,6 +162,7 @@ def watch_parent(parent, period=PARENT_POLL_S):
 
 def main():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.nice(NICE)
     parent = os.getppid()
     threading.Thread(target=watch_parent, args=(parent,), daemon=True).start()
     fd_out = os.dup(1)          # the protocol's stdout ...

@@ -253,3 +253,54 @@ def test_short_realtime_run_writes_plausible_stats(tmp_path, monkeypatch):
     assert 0.0 < res['answered_fraction'] <= 1.0 and res['rate_hz'] > 0
     assert set(res['cpu_percent']) == {'sim', 'controller'}
     assert all(v is not None and v >= 0 for v in res['cpu_percent'].values())
+
+
+# ---------------------------------------------------------------------- planner section
+def test_plan_analysis_and_report_table(tmp_path):
+    """analyse_plans on synthetic plan_events; the report's planner table."""
+    ms = 1_000_000
+    events = [dict(recv_ns=10 * ms, taken_ns=60 * ms, wall_s=0.045, error=False, accepted=True),
+              dict(recv_ns=20 * ms, taken_ns=220 * ms, wall_s=0.19, error=False, accepted=True),
+              dict(recv_ns=30 * ms, taken_ns=31 * ms, wall_s=None, error=True, accepted=False),
+              dict(recv_ns=40 * ms, taken_ns=90 * ms, wall_s=0.05, error=False, accepted=False),
+              dict(recv_ns=900 * ms, taken_ns=950 * ms, wall_s=0.05, error=False, accepted=True)]
+    p = B.analyse_plans(dict(plan_events=events), 0, 500 * ms)     # the last: outside
+    assert (p['taken'], p['windows_started'], p['failed'], p['rejected']) == (4, 2, 1, 1)
+    assert p['latency_ms']['max'] == pytest.approx(200.0)
+    assert p['latency_ms']['p50'] == pytest.approx(125.0)
+    assert p['plan_wall_ms']['max'] == pytest.approx(190.0) and p['plan_wall_ms']['n'] == 3
+    assert B.analyse_plans({}, 0, 1)['taken'] == 0                 # paper reach: no events
+    sim, ctl, _ = synthetic()
+    rt = B.analyse_realtime(sim, ctl)
+    entry = dict(variant='process', options=['--planner', 'process'], goal_period_s=0.6,
+                 goals_sent=5, states=rt['states'],
+                 answered_before_next_fraction=rt['answered_before_next_fraction'],
+                 missed_ticks=0, latency_ms=rt['latency_ms'],
+                 inter_arrival_ms=rt['inter_arrival_ms'],
+                 controller_recv_to_cmd_ms=rt['controller_recv_to_cmd_ms'],
+                 controller_step_us=B.distribution([150.0]), plans=dict(p, superseded=1),
+                 cpu_percent={'controller': 10.0, 'planner': 5.0})
+    res = dict(command='x', machine=dict(cpus=2, platform='t', git_revision='a',
+                                         load_before=1.0, load_after=1.0),
+               planner={'process': entry})
+    B.write_report(res, tmp_path / 'report.md')
+    text = (tmp_path / 'report.md').read_text()
+    assert '## Real time while planning goals' in text
+    row = next(line for line in text.splitlines() if line.startswith('| process'))
+    assert f"{100 * rt['answered_before_next_fraction']:.2f} %" in row and '5 / 2 / 1' in row and '125.0 / 200.0' in row
+
+
+def test_short_planner_run_records_plan_events(tmp_path, monkeypatch):
+    """The planner section's run for 3 s with the worker process: goals are planned and
+    started, the figures are there (no timing thresholds)."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', os.environ['ROS_DOMAIN_ID'])
+    res = B.run_planner(tmp_path, 'process', duration=3.0, goal_period=0.6,
+                        progress=lambda *a: None)
+    ctl = json.loads((tmp_path / 'planner_process_logs' / 'controller_stats.json').read_text())
+    assert ctl['planner'] == 'process' and res['planner'] == 'process'
+    assert res['exit_codes'] == {'controller': 0, 'sim': 0}
+    assert res['goals_sent'] >= 5 and res['plans']['windows_started'] >= 1
+    lat = res['plans']['latency_ms']
+    assert 0 < lat['p50'] <= lat['max'] and math.isfinite(lat['max'])
+    assert res['states'] > 100 and 0.0 < res['answered_before_next_fraction'] <= 1.0
+    assert res['cpu_percent']['planner'] is not None         # the worker, a child of the node

@@ -28,18 +28,25 @@ Everything is measured in one run, side by side, so ratios are meaningful on a s
 4. **Lockstep** (case 1, sim ``--duration``): simulated seconds per wall second for the demo's
    configuration and variants that remove one cost at a time (no recorder, decimated
    diagnostics, neither), with the per-tick round trip split the same way.
+5. **Planning while in real time** (issue 13, ``--planner-duration`` s per variant, 20): sim
+   ``--realtime`` + ``controller --reach goal_aware`` with a goal every
+   ``--planner-goal-period`` s (0.6), each a full IK plan, with the worker process planner,
+   the thread planner and no planning (the paper's reach, same goals): states answered before
+   the next, state->command p99/max, the slowest controller tick, plan latency (goal received
+   -> window started).
 
 Writes ``DIR/results.json`` and ``DIR/report.md``; ``--baseline FILE`` (an earlier
 results.json) adds a before/after column to the report.
 
 Modules: ``cli`` (options, main), ``steps`` (sections 1-2, in process), ``dds_runs`` (sections
-3-4, the node stack of ``tools.stack``), ``analysis`` (joining and analysing the nodes'
+3-4, the node stack of ``tools.stack``), ``planner`` (section 5), ``analysis`` (joining and analysing the nodes'
 ``--stats`` records), ``stats`` (distributions), ``report`` (targets, report.md).
 """
 from ptc_controller.tools.bench_perf.analysis import (analyse_lockstep, analyse_realtime,  # noqa: F401
                                                       join_ticks)
 from ptc_controller.tools.bench_perf.cli import main, parse_args  # noqa: F401
 from ptc_controller.tools.bench_perf.dds_runs import run_lockstep, run_realtime  # noqa: F401
+from ptc_controller.tools.bench_perf.planner import analyse_plans, run_planner  # noqa: F401
 from ptc_controller.tools.bench_perf.report import evaluate_targets, write_report  # noqa: F401
 from ptc_controller.tools.bench_perf.stats import (cpu_seconds, distribution, histogram,  # noqa: F401
                                                    ratio, summary)

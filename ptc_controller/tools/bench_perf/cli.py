@@ -13,6 +13,8 @@ from ptc_controller.tools import launcher as launch
 from ptc_controller.tools.bench_perf.dds_runs import (DEFAULT_LOCKSTEP, LOCKSTEP_VARIANTS,
                                                       REALTIME_VARIANTS, run_lockstep,
                                                       run_realtime)
+from ptc_controller.tools.bench_perf.planner import (DEFAULT_PLANNER, PLANNER_VARIANTS,
+                                                     run_planner)
 from ptc_controller.tools.bench_perf.report import TARGETS, evaluate_targets, write_report
 from ptc_controller.tools.bench_perf.steps import (bench_controller, bench_controller_cold,
                                                    bench_diagnostics, bench_sim_step,
@@ -35,8 +37,16 @@ def parse_args(argv):
                     help='sim seconds of each lockstep run after its goal (default %(default)s'
                          ' = t_s + 2, the demo)')
     ap.add_argument('--sections', nargs='+',
-                    default=['controller', 'sim', 'realtime', 'lockstep'],
-                    choices=['controller', 'sim', 'realtime', 'lockstep'])
+                    default=['controller', 'sim', 'realtime', 'lockstep', 'planner'],
+                    choices=['controller', 'sim', 'realtime', 'lockstep', 'planner'])
+    ap.add_argument('--planner-variants', nargs='+', default=list(DEFAULT_PLANNER),
+                    choices=list(PLANNER_VARIANTS),
+                    help='planner section: process / thread = --reach goal_aware with that '
+                         '--planner; none = the same goals with the paper reach (no planning)')
+    ap.add_argument('--planner-duration', type=float, default=20.0,
+                    help='planner section: wall seconds of goals per variant (default %(default)s)')
+    ap.add_argument('--planner-goal-period', type=float, default=0.6,
+                    help='planner section: seconds between goals (default %(default)s)')
     ap.add_argument('--lockstep-variants', nargs='+', default=list(DEFAULT_LOCKSTEP),
                     choices=list(LOCKSTEP_VARIANTS))
     ap.add_argument('--realtime-variants', nargs='+', default=list(REALTIME_VARIANTS),
@@ -108,6 +118,13 @@ def main(argv=None) -> int:
             res['lockstep'][name] = run_lockstep(out, f'lockstep_{name}',
                                                  args.lockstep_seconds, recorder=recorder,
                                                  ctl_extra=ctl_extra, sim_extra=sim_extra)
+            save()
+    if 'planner' in args.sections:
+        res['planner'] = {}
+        for name in args.planner_variants:
+            print(f'bench perf: realtime while planning goals, planner {name}', flush=True)
+            res['planner'][name] = run_planner(out, name, args.planner_duration,
+                                               args.planner_goal_period)
             save()
     res['elapsed_s'] = time.monotonic() - t_all
     save()

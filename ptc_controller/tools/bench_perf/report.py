@@ -242,9 +242,45 @@ def write_report(res, path, baseline=None):
                 f"{_fmt(v['sim_publish_us']['p50'])} | "
                 f"{_fmt(v['controller_diagnostics_us']['p50'])} | "
                 f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
+    lines += planner_table(res.get('planner'))
     if res.get('notes'):
         lines += ['', '## Notes', ''] + [f'- {n}' for n in res['notes']]
     Path(path).write_text('\n'.join(lines) + '\n')
+
+
+def planner_table(pl):
+    """report.md's section 5: the real-time loop while goals are planned (issue 13)."""
+    if not pl:
+        return []
+    first = next(iter(pl.values()))
+    lines = ['', f"## Real time while planning goals (a goal every {first['goal_period_s']} s, "
+             'case 1, no recorder, default scheduling)', '',
+             '| planner | states | answered before next | state->cmd p50 / p99 / max [ms] | '
+             'ctl callback->cmd p99 / max [ms] | ctl step p99 / max [us] | ctl inter-arrival '
+             'max [ms] | missed ticks | goals sent / windows started / superseded | plan '
+             'latency median / max [ms] | plan wall median / max [ms] | CPU % |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for name, v in pl.items():
+        lat, cb, st = v['latency_ms'], v['controller_recv_to_cmd_ms'], v['controller_step_us']
+        p = v['plans']
+        lines.append(
+            f"| {name} ({' '.join(v['options'])}) | {v['states']} | "
+            f"{_fmt(_pct(v['answered_before_next_fraction']), 2)} % | {_fmt(lat['p50'], 2)} / "
+            f"{_fmt(lat['p99'], 2)} / {_fmt(lat['max'], 2)} | {_fmt(cb['p99'], 2)} / "
+            f"{_fmt(cb['max'], 2)} | {_fmt(st['p99'])} / {_fmt(st['max'])} | "
+            f"{_fmt(v['inter_arrival_ms']['max'], 2)} | {v['missed_ticks']} | "
+            f"{v['goals_sent']} / {p['windows_started']} / {_fmt(v['plans']['superseded'])} | "
+            f"{_fmt(p['latency_ms']['p50'])} / {_fmt(p['latency_ms']['max'])} | "
+            f"{_fmt(p['plan_wall_ms']['p50'])} / {_fmt(p['plan_wall_ms']['max'])} | "
+            f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
+    lines += ['', 'Plan latency = goal received by the controller -> the tick that starts its '
+              'window; plan wall = GoalPlan.wall_s (in the planner); CPU % "planner" = the '
+              'worker process (the thread planner\'s CPU is in "controller").']
+    return lines
+
+
+def _pct(x):
+    return None if x is None else 100.0 * x
 
 
 def _round(v):
