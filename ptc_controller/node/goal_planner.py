@@ -30,6 +30,7 @@ import select
 import signal
 import subprocess
 import sys
+import sysconfig
 import threading
 import time
 from pathlib import Path
@@ -134,12 +135,15 @@ class GoalPlanner:
 
 
 def _worker_env():
-    """The node's environment, with the package the node runs from first on PYTHONPATH (the
-    worker must run the same code, also from a source tree or a test's sys.path)."""
+    """The node's environment; when the node runs from a source tree (or a test's sys.path),
+    that tree first on PYTHONPATH: the worker must run the same code. (An installed package
+    is found by the same interpreter anyway, and site-packages must not precede the stdlib.)"""
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([root] + [p for p in env.get('PYTHONPATH', '').split(
-        os.pathsep) if p])
+    installed = {str(Path(sysconfig.get_paths()[k]).resolve()) for k in ('purelib', 'platlib')}
+    if root not in installed:
+        env['PYTHONPATH'] = os.pathsep.join(
+            [root] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p and p != root])
     return env
 
 

@@ -136,7 +136,8 @@ def test_a_killed_worker_rejects_its_goal_is_reported_and_restarted_once(planner
     os.kill(first, signal.SIGKILL)
     job, plan, error = take_when_done(planner)
     assert job == 'a' and plan is None and isinstance(error, PlannerFailure)
-    assert f'pid {first}' in str(error) and 'SIGKILL' in str(error)
+    assert f'goal planner process (pid {first}) died' in str(error)   # (its exit status:
+    # 'killed by signal 9 (SIGKILL)' once reaped; right after the pipe closed it may not be)
     assert len(said) == 1 and 'restarted' in said[0] and planner.failures == 1
     assert planner.pid not in (None, first) and planner.broken is None
     planner.submit('b', p, Q, q0, np.zeros(8))    # the restarted worker plans the next goal

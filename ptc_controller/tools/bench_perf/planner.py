@@ -106,7 +106,7 @@ def run_planner(out_dir, variant, duration=20.0, goal_period=0.6, case=1, progre
         c0, w0 = with_worker(stack), time.monotonic_ns()
         progress(f'  planner {variant}: {duration:.0f} s, a goal every {goal_period} s')
         sent = send_goals(stack, goals, duration, goal_period)
-        time.sleep(min(1.0, goal_period))  # the last goal's plan arrives inside the window
+        time.sleep(1.0)                    # the last goal's plan arrives inside the window
         c1, w1 = with_worker(stack), time.monotonic_ns()
     finally:
         codes = stack.stop()
