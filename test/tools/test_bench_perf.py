@@ -279,7 +279,9 @@ def test_plan_analysis_and_report_table(tmp_path):
                  inter_arrival_ms=rt['inter_arrival_ms'],
                  controller_recv_to_cmd_ms=rt['controller_recv_to_cmd_ms'],
                  controller_step_us=B.distribution([150.0]), plans=dict(p, superseded=1),
-                 cpu_percent={'controller': 10.0, 'planner': 5.0})
+                 cpu_percent={'controller': 10.0, 'planner': 5.0},
+                 rounds=[dict(answered_before_next_fraction=0.9, latency_p99_ms=2.5,
+                              controller_step_max_us=150.0, plan_latency_max_ms=200.0)])
     res = dict(command='x', machine=dict(cpus=2, platform='t', git_revision='a',
                                          load_before=1.0, load_after=1.0),
                planner={'process': entry})
@@ -291,16 +293,18 @@ def test_plan_analysis_and_report_table(tmp_path):
 
 
 def test_short_planner_run_records_plan_events(tmp_path, monkeypatch):
-    """The planner section's run for 3 s with the worker process: goals are planned and
+    """One 3 s segment of the planner section with the worker process: goals are planned and
     started, the figures are there (no timing thresholds)."""
     monkeypatch.setenv('ROS_DOMAIN_ID', os.environ['ROS_DOMAIN_ID'])
-    res = B.run_planner(tmp_path, 'process', duration=3.0, goal_period=0.6,
-                        progress=lambda *a: None)
+    seg = B.run_segment(tmp_path, 'process', 3.0, 0.6, progress=lambda *a: None)
     ctl = json.loads((tmp_path / 'planner_process_logs' / 'controller_stats.json').read_text())
-    assert ctl['planner'] == 'process' and res['planner'] == 'process'
-    assert res['exit_codes'] == {'controller': 0, 'sim': 0}
-    assert res['goals_sent'] >= 5 and res['plans']['windows_started'] >= 1
+    assert ctl['planner'] == 'process' and seg['planner'] == 'process'
+    assert seg['exit_codes'] == {'controller': 0, 'sim': 0} and seg['join'] == 'stamp'
+    res = B.figures([seg, seg])                       # two segments: everything counted twice
+    assert res['goals_sent'] == 2 * seg['goals_sent'] >= 10
+    assert res['plans']['windows_started'] >= 2 and len(res['rounds']) == 2
     lat = res['plans']['latency_ms']
     assert 0 < lat['p50'] <= lat['max'] and math.isfinite(lat['max'])
-    assert res['states'] > 100 and 0.0 < res['answered_before_next_fraction'] <= 1.0
+    assert res['states'] == 2 * seg['states'] > 200
+    assert 0.0 < res['answered_before_next_fraction'] <= 1.0
     assert res['cpu_percent']['planner'] is not None         # the worker, a child of the node

@@ -28,7 +28,8 @@ Everything is measured in one run, side by side, so ratios are meaningful on a s
 4. **Lockstep** (case 1, sim ``--duration``): simulated seconds per wall second for the demo's
    configuration and variants that remove one cost at a time (no recorder, decimated
    diagnostics, neither), with the per-tick round trip split the same way.
-5. **Planning while in real time** (issue 13, ``--planner-duration`` s per variant, 20): sim
+5. **Planning while in real time** (issue 13, ``--planner-duration`` s per variant, 30, in
+   ``--planner-rounds`` interleaved rounds, 3): sim
    ``--realtime`` + ``controller --reach goal_aware`` with a goal every
    ``--planner-goal-period`` s (0.6), each a full IK plan, with the worker process planner,
    the thread planner and no planning (the paper's reach, same goals): states answered before
@@ -46,7 +47,8 @@ from ptc_controller.tools.bench_perf.analysis import (analyse_lockstep, analyse_
                                                       join_ticks)
 from ptc_controller.tools.bench_perf.cli import main, parse_args  # noqa: F401
 from ptc_controller.tools.bench_perf.dds_runs import run_lockstep, run_realtime  # noqa: F401
-from ptc_controller.tools.bench_perf.planner import analyse_plans, run_planner  # noqa: F401
+from ptc_controller.tools.bench_perf.planner import (analyse_plans, figures, run_planner,  # noqa: F401
+                                                     run_segment)
 from ptc_controller.tools.bench_perf.report import evaluate_targets, write_report  # noqa: F401
 from ptc_controller.tools.bench_perf.stats import (cpu_seconds, distribution, histogram,  # noqa: F401
                                                    ratio, summary)

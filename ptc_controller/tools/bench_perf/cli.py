@@ -43,8 +43,12 @@ def parse_args(argv):
                     choices=list(PLANNER_VARIANTS),
                     help='planner section: process / thread = --reach goal_aware with that '
                          '--planner; none = the same goals with the paper reach (no planning)')
-    ap.add_argument('--planner-duration', type=float, default=20.0,
-                    help='planner section: wall seconds of goals per variant (default %(default)s)')
+    ap.add_argument('--planner-duration', type=float, default=30.0,
+                    help='planner section: wall seconds of goals per variant, split over the '
+                         'rounds (default %(default)s)')
+    ap.add_argument('--planner-rounds', type=int, default=3,
+                    help='planner section: interleaved rounds of every variant (default '
+                         '%(default)s; the order rotates, so load drift hits all alike)')
     ap.add_argument('--planner-goal-period', type=float, default=0.6,
                     help='planner section: seconds between goals (default %(default)s)')
     ap.add_argument('--lockstep-variants', nargs='+', default=list(DEFAULT_LOCKSTEP),
@@ -120,12 +124,11 @@ def main(argv=None) -> int:
                                                  ctl_extra=ctl_extra, sim_extra=sim_extra)
             save()
     if 'planner' in args.sections:
-        res['planner'] = {}
-        for name in args.planner_variants:
-            print(f'bench perf: realtime while planning goals, planner {name}', flush=True)
-            res['planner'][name] = run_planner(out, name, args.planner_duration,
-                                               args.planner_goal_period)
-            save()
+        print(f'bench perf: realtime while planning goals, planners {args.planner_variants}, '
+              f'{args.planner_rounds} rounds', flush=True)
+        res['planner'] = run_planner(out, tuple(args.planner_variants), args.planner_duration,
+                                     args.planner_goal_period, args.planner_rounds)
+        save()
     res['elapsed_s'] = time.monotonic() - t_all
     save()
     print((out / 'report.md').read_text())

@@ -254,7 +254,8 @@ def planner_table(pl):
         return []
     first = next(iter(pl.values()))
     lines = ['', f"## Real time while planning goals (a goal every {first['goal_period_s']} s, "
-             'case 1, no recorder, default scheduling)', '',
+             f"case 1, no recorder, default scheduling; {first.get('rounds_run', 1)} interleaved "
+             'rounds)', '',
              '| planner | states | answered before next | state->cmd p50 / p99 / max [ms] | '
              'ctl callback->cmd p99 / max [ms] | ctl step p99 / max [us] | ctl inter-arrival '
              'max [ms] | missed ticks | goals sent / windows started / superseded | plan '
@@ -273,6 +274,13 @@ def planner_table(pl):
             f"{_fmt(p['latency_ms']['p50'])} / {_fmt(p['latency_ms']['max'])} | "
             f"{_fmt(p['plan_wall_ms']['p50'])} / {_fmt(p['plan_wall_ms']['max'])} | "
             f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
+    for name, v in pl.items():
+        rounds = '; '.join(
+            f"{_fmt(_pct(r['answered_before_next_fraction']), 1)} %, p99 "
+            f"{_fmt(r['latency_p99_ms'], 2)} ms, step max {_fmt(r['controller_step_max_us'])} us, "
+            f"plan latency max {_fmt(r['plan_latency_max_ms'])} ms" for r in v.get('rounds', []))
+        lines += ['', f"- {name}, per round (answered before next, state->cmd p99, slowest "
+                  f"step, slowest plan): {rounds}"]
     lines += ['', 'Plan latency = goal received by the controller -> the tick that starts its '
               'window; plan wall = GoalPlan.wall_s (in the planner); CPU % "planner" = the '
               'worker process (the thread planner\'s CPU is in "controller").']
