@@ -100,6 +100,21 @@ def test_model_fingerprint_tells_inertia_scales_apart():
     assert fingerprint(RobotModel(inertia_scale=0.8)) != fingerprint(RobotModel())
 
 
+def test_a_worker_with_another_model_is_not_used(planners, monkeypatch):
+    """The worker's model fingerprint must be the controller's; if not, no plan is used."""
+    from ptc_controller.node import goal_planner
+    monkeypatch.setattr(goal_planner, 'fingerprint', lambda model: 'another model')
+    q0, p, Q = goal()
+    said = []
+    planner = planners(controller(), report=said.append)
+    pid = planner.pid
+    planner.submit('a', p, Q, q0, np.zeros(8))
+    job, plan, error = take_when_done(planner)
+    assert job == 'a' and plan is None and 'differs' in str(error) and said == [planner.broken]
+    assert planner.pid is None and not planner.ready
+    wait_for(lambda: gone(pid), what='the worker ended')
+
+
 def test_latest_goal_wins_and_superseded_results_are_dropped(planners):
     q0, p, Q = goal()
     planner = planners(controller())
