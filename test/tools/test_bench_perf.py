@@ -308,3 +308,21 @@ def test_short_planner_run_records_plan_events(tmp_path, monkeypatch):
     assert res['states'] == 2 * seg['states'] > 200
     assert 0.0 < res['answered_before_next_fraction'] <= 1.0
     assert res['cpu_percent']['planner'] is not None         # the worker, a child of the node
+
+
+def test_planner_loop_in_process_and_its_table(tmp_path):
+    """The in-process loop of section 5 (0.6 s per variant in 2 rounds): every tick recorded, the goals
+    handed over on schedule, the report's table (no timing thresholds)."""
+    res = B.run_planner_loop(('none', 'process'), seconds=0.6, goal_period=0.2, rounds=2,
+                             progress=lambda *a: None)
+    for name, v in res.items():
+        assert v['ticks'] == 300 and v['goals'] == 4, name        # 2 x 150 ticks, 2 x 2 goals
+        assert v['tick_us']['n'] == 300 and 0 < v['tick_us']['p50'] <= v['tick_us']['max']
+        assert len(v['rounds']) == 2
+    assert res['none']['plans_taken'] == 0
+    B.write_report(dict(command='x', machine=dict(cpus=2, platform='t', git_revision='a',
+                                                  load_before=1.0, load_after=1.0),
+                        planner_loop=res), tmp_path / 'report.md')
+    text = (tmp_path / 'report.md').read_text()
+    assert '## 500 Hz loop in process while planning goals' in text
+    assert any(line.startswith('| process | 300 | 4 / ') for line in text.splitlines())

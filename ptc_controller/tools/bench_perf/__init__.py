@@ -34,13 +34,15 @@ Everything is measured in one run, side by side, so ratios are meaningful on a s
    ``--planner-goal-period`` s (0.6), each a full IK plan, with the worker process planner,
    the thread planner and no planning (the paper's reach, same goals): states answered before
    the next, state->command p99/max, the slowest controller tick, plan latency (goal received
-   -> window started).
+   -> window started). Before it, the same variants in process (``--planner-loop-seconds``,
+   15; ``planner_loop.py``): a bare 500 Hz loop of ``take()`` + ``step`` with no ROS and no
+   simulator, so the planner's own effect on the control thread shows without DDS hops.
 
 Writes ``DIR/results.json`` and ``DIR/report.md``; ``--baseline FILE`` (an earlier
 results.json) adds a before/after column to the report.
 
 Modules: ``cli`` (options, main), ``steps`` (sections 1-2, in process), ``dds_runs`` (sections
-3-4, the node stack of ``tools.stack``), ``planner`` (section 5), ``analysis`` (joining and analysing the nodes'
+3-4, the node stack of ``tools.stack``), ``planner`` + ``planner_loop`` (section 5), ``analysis`` (joining and analysing the nodes'
 ``--stats`` records), ``stats`` (distributions), ``report`` (targets, report.md).
 """
 from ptc_controller.tools.bench_perf.analysis import (analyse_lockstep, analyse_realtime,  # noqa: F401
@@ -49,6 +51,7 @@ from ptc_controller.tools.bench_perf.cli import main, parse_args  # noqa: F401
 from ptc_controller.tools.bench_perf.dds_runs import run_lockstep, run_realtime  # noqa: F401
 from ptc_controller.tools.bench_perf.planner import (analyse_plans, figures, run_planner,  # noqa: F401
                                                      run_segment)
+from ptc_controller.tools.bench_perf.planner_loop import loop_segment, run_planner_loop  # noqa: F401
 from ptc_controller.tools.bench_perf.report import evaluate_targets, write_report  # noqa: F401
 from ptc_controller.tools.bench_perf.stats import (cpu_seconds, distribution, histogram,  # noqa: F401
                                                    ratio, summary)

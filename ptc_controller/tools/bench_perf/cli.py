@@ -15,6 +15,7 @@ from ptc_controller.tools.bench_perf.dds_runs import (DEFAULT_LOCKSTEP, LOCKSTEP
                                                       run_realtime)
 from ptc_controller.tools.bench_perf.planner import (DEFAULT_PLANNER, PLANNER_VARIANTS,
                                                      run_planner)
+from ptc_controller.tools.bench_perf.planner_loop import run_planner_loop
 from ptc_controller.tools.bench_perf.report import TARGETS, evaluate_targets, write_report
 from ptc_controller.tools.bench_perf.steps import (bench_controller, bench_controller_cold,
                                                    bench_diagnostics, bench_sim_step,
@@ -49,6 +50,9 @@ def parse_args(argv):
     ap.add_argument('--planner-rounds', type=int, default=3,
                     help='planner section: interleaved rounds of every variant (default '
                          '%(default)s; the order rotates, so load drift hits all alike)')
+    ap.add_argument('--planner-loop-seconds', type=float, default=15.0,
+                    help='planner section, in process (no ROS): seconds of the 500 Hz loop per '
+                         'variant, split over the rounds (default %(default)s; 0 = skip)')
     ap.add_argument('--planner-goal-period', type=float, default=0.6,
                     help='planner section: seconds between goals (default %(default)s)')
     ap.add_argument('--lockstep-variants', nargs='+', default=list(DEFAULT_LOCKSTEP),
@@ -126,6 +130,11 @@ def main(argv=None) -> int:
     if 'planner' in args.sections:
         print(f'bench perf: realtime while planning goals, planners {args.planner_variants}, '
               f'{args.planner_rounds} rounds', flush=True)
+        if args.planner_loop_seconds > 0:
+            res['planner_loop'] = run_planner_loop(
+                tuple(args.planner_variants), args.planner_loop_seconds,
+                args.planner_goal_period, args.planner_rounds)
+            save()
         res['planner'] = run_planner(out, tuple(args.planner_variants), args.planner_duration,
                                      args.planner_goal_period, args.planner_rounds)
         save()

@@ -242,6 +242,7 @@ def write_report(res, path, baseline=None):
                 f"{_fmt(v['sim_publish_us']['p50'])} | "
                 f"{_fmt(v['controller_diagnostics_us']['p50'])} | "
                 f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
+    lines += planner_loop_table(res.get('planner_loop'))
     lines += planner_table(res.get('planner'))
     if res.get('notes'):
         lines += ['', '## Notes', ''] + [f'- {n}' for n in res['notes']]
@@ -284,6 +285,30 @@ def planner_table(pl):
     lines += ['', 'Plan latency = goal received by the controller -> the tick that starts its '
               'window; plan wall = GoalPlan.wall_s (in the planner); CPU % "planner" = the '
               'worker process (the thread planner\'s CPU is in "controller").']
+    return lines
+
+
+def planner_loop_table(pl):
+    """report.md's section 5, in process: the 500 Hz loop's ticks while goals are planned."""
+    if not pl:
+        return []
+    first = next(iter(pl.values()))
+    lines = ['', '## 500 Hz loop in process while planning goals (no ROS, no simulator; '
+             f"{first['rounds_run']} interleaved rounds)", '',
+             '| planner | ticks | goals / plans taken | wake-up lateness p50 / p99 / max [us] | '
+             'tick (take + step) p50 / p99 / max [us] | not running inside the tick p99 / max '
+             '[us] | ticks woken > 2 ms late | slowest tick per round [us] |',
+             '|---|---|---|---|---|---|---|---|']
+    for name, v in pl.items():
+        la, tk, nr = v['late_us'], v['tick_us'], v['not_running_us']
+        per = ', '.join(_fmt(r['tick_max_us'], 0) for r in v['rounds'])
+        lines.append(
+            f"| {name} | {v['ticks']} | {v['goals']} / {v['plans_taken']} | {_fmt(la['p50'])} / "
+            f"{_fmt(la['p99'])} / {_fmt(la['max'])} | {_fmt(tk['p50'])} / {_fmt(tk['p99'])} / "
+            f"{_fmt(tk['max'])} | {_fmt(nr['p99'])} / {_fmt(nr['max'])} | "
+            f"{v['missed_deadlines']} | {per} |")
+    lines += ['', 'Not running = tick wall time - its thread CPU time (preempted, or waiting for '
+              'the GIL).']
     return lines
 
 
