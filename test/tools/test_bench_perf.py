@@ -289,7 +289,8 @@ def test_plan_analysis_and_report_table(tmp_path):
     text = (tmp_path / 'report.md').read_text()
     assert '## Real time while planning goals' in text
     row = next(line for line in text.splitlines() if line.startswith('| process'))
-    assert f"{100 * rt['answered_before_next_fraction']:.2f} %" in row and '5 / 2 / 1' in row and '125.0 / 200.0' in row
+    assert f"{100 * rt['answered_before_next_fraction']:.2f} %" in row
+    assert '5 / 2 / 1' in row and '125.0 / 200.0' in row
 
 
 def test_short_planner_run_records_plan_events(tmp_path, monkeypatch):
@@ -311,8 +312,8 @@ def test_short_planner_run_records_plan_events(tmp_path, monkeypatch):
 
 
 def test_planner_loop_in_process_and_its_table(tmp_path):
-    """The in-process loop of section 5 (0.6 s per variant in 2 rounds): every tick recorded, the goals
-    handed over on schedule, the report's table (no timing thresholds)."""
+    """The in-process loop of section 5 (0.6 s per variant in 2 rounds): every tick recorded,
+    the goals handed over on schedule, the report's table (no timing thresholds)."""
     res = B.run_planner_loop(('none', 'process'), seconds=0.6, goal_period=0.2, rounds=2,
                              progress=lambda *a: None)
     for name, v in res.items():
