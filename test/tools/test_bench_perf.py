@@ -317,8 +317,11 @@ def test_planner_loop_in_process_and_its_table(tmp_path):
     res = B.run_planner_loop(('none', 'process'), seconds=0.6, goal_period=0.2, rounds=2,
                              progress=lambda *a: None)
     for name, v in res.items():
-        assert v['ticks'] == 300 and v['goals'] == 4, name        # 2 x 150 ticks, 2 x 2 goals
-        assert v['tick_us']['n'] == 300 and 0 < v['tick_us']['p50'] <= v['tick_us']['max']
+        # 2 x 150 slots, each run or skipped (a stall past whole periods); goals at slots 0
+        # and (from) 100 of each segment
+        assert v['slots'] == 300 and v['ticks'] + v['skipped_slots'] == 300, name
+        assert 2 <= v['goals'] <= 4 and v['tick_us']['n'] == v['ticks']
+        assert 0 < v['tick_us']['p50'] <= v['tick_us']['max']
         assert len(v['rounds']) == 2
     assert res['none']['plans_taken'] == 0
     B.write_report(dict(command='x', machine=dict(cpus=2, platform='t', git_revision='a',
@@ -326,4 +329,5 @@ def test_planner_loop_in_process_and_its_table(tmp_path):
                         planner_loop=res), tmp_path / 'report.md')
     text = (tmp_path / 'report.md').read_text()
     assert '## 500 Hz loop in process while planning goals' in text
-    assert any(line.startswith('| process | 300 | 4 / ') for line in text.splitlines())
+    row = next(line for line in text.splitlines() if line.startswith('| process | '))
+    assert "of 300 |" in row

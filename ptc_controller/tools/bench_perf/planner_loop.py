@@ -8,8 +8,9 @@ node/goal_planner.make_planner (the thread with the node's GIL switch interval),
 paper reach (``set_goal`` at once, nothing planned). Per tick: the wake-up lateness (deadline
 -> the thread runs Python again: with the thread planner this includes taking the GIL back),
 the tick's wall time (take + step) and its thread CPU time; wall - CPU = the time the control
-thread was not running inside the tick (preempted, or waiting for the GIL). Interleaved rounds
-as in planner.py.
+thread was not running inside the tick (preempted, or waiting for the GIL). A stall past whole
+periods skips those slots (counted; the node answers the newest state, it does not catch up).
+Interleaved rounds as in planner.py.
 """
 import sys
 import time
@@ -64,15 +65,19 @@ def loop_segment(variant, seconds, goal_period=0.6, case=1):
     goals = planner_goals(case)
     q, qd = np.asarray(cases.start(case)[0], float), np.zeros(8)
     period, switch = int(PERIOD_S * 1e9), sys.getswitchinterval()
-    late, wall, cpu, plans, k = [], [], [], 0, 0
+    late, wall, cpu, plans, k, skipped, i = [], [], [], 0, 0, 0, 0
     if variant == 'thread':
         sys.setswitchinterval(GIL_SWITCH_S)
     try:
         t0 = time.monotonic_ns()
-        n_ticks = int(seconds / PERIOD_S)
-        for i in range(n_ticks):
-            deadline = t0 + i * period
+        n_slots = int(seconds / PERIOD_S)
+        while i < n_slots:
             now = time.monotonic_ns()
+            slot = (now - t0) // period
+            if slot > i:                    # stalled past whole periods: those slots are
+                skipped += slot - i         # skipped (the node answers the newest state)
+                i = slot
+            deadline = t0 + i * period
             if now < deadline:
                 time.sleep((deadline - now) * 1e-9)
             late.append(time.monotonic_ns() - deadline)
@@ -82,12 +87,13 @@ def loop_segment(variant, seconds, goal_period=0.6, case=1):
             plans += _tick(ctl, planner, i * PERIOD_S, q, qd, goal)
             wall.append(time.perf_counter_ns() - w)
             cpu.append(time.thread_time_ns() - c)
+            i += 1
     finally:
         sys.setswitchinterval(switch)
         if planner is not None:
             planner.close()
     return dict(late=np.array(late, float), wall=np.array(wall, float),
-                cpu=np.array(cpu, float), goals=k, plans=plans)
+                cpu=np.array(cpu, float), goals=k, plans=plans, skipped=skipped, slots=n_slots)
 
 
 def run_planner_loop(variants, seconds=15.0, goal_period=0.6, rounds=3, case=1,
@@ -107,7 +113,8 @@ def run_planner_loop(variants, seconds=15.0, goal_period=0.6, rounds=3, case=1,
             plans_taken=sum(s['plans'] for s in ss), rounds_run=rounds,
             late_us=distribution(late, 1e-3), tick_us=distribution(wall, 1e-3),
             not_running_us=distribution(wall - cpu, 1e-3),
-            missed_deadlines=int((late > PERIOD_S * 1e9).sum()),
+            slots=sum(s['slots'] for s in ss), skipped_slots=sum(s['skipped'] for s in ss),
+            late_ticks=int((late > PERIOD_S * 1e9).sum()),
             rounds=[dict(late_max_us=float(s['late'].max()) * 1e-3,
                          tick_max_us=float(s['wall'].max()) * 1e-3) for s in ss])
     return out

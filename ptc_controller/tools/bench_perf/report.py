@@ -297,7 +297,8 @@ def planner_loop_table(pl):
              f"{first['rounds_run']} interleaved rounds)", '',
              '| planner | ticks | goals / plans taken | wake-up lateness p50 / p99 / max [us] | '
              'tick (take + step) p50 / p99 / max [us] | not running inside the tick p99 / max '
-             '[us] | ticks woken > 2 ms late | slowest tick per round [us] |',
+             '[us] | slots missed (woken > 2 ms late + skipped) | slowest tick per round '
+             '[us] |',
              '|---|---|---|---|---|---|---|---|']
     for name, v in pl.items():
         la, tk, nr = v['late_us'], v['tick_us'], v['not_running_us']
@@ -306,7 +307,7 @@ def planner_loop_table(pl):
             f"| {name} | {v['ticks']} | {v['goals']} / {v['plans_taken']} | {_fmt(la['p50'])} / "
             f"{_fmt(la['p99'])} / {_fmt(la['max'])} | {_fmt(tk['p50'])} / {_fmt(tk['p99'])} / "
             f"{_fmt(tk['max'])} | {_fmt(nr['p99'])} / {_fmt(nr['max'])} | "
-            f"{v['missed_deadlines']} | {per} |")
+            f"{v['late_ticks'] + v['skipped_slots']} of {v['slots']} | {per} |")
     lines += ['', 'Not running = tick wall time - its thread CPU time (preempted, or waiting for '
               'the GIL).']
     return lines
