@@ -14,6 +14,9 @@ from ptc_controller.tools.bench_perf.dds_runs import (DEFAULT_LOCKSTEP, LOCKSTEP
                                                       REALTIME_VARIANTS, run_lockstep,
                                                       run_realtime)
 from ptc_controller.tools.bench_perf.goal_cli import run_goal_cli
+from ptc_controller.tools.bench_perf.planner import (DEFAULT_PLANNER, PLANNER_VARIANTS,
+                                                     run_planner)
+from ptc_controller.tools.bench_perf.planner_loop import run_planner_loop
 from ptc_controller.tools.bench_perf.report import TARGETS, evaluate_targets, write_report
 from ptc_controller.tools.bench_perf.steps import (bench_controller, bench_controller_cold,
                                                    bench_diagnostics, bench_sim_step,
@@ -36,9 +39,25 @@ def parse_args(argv):
                     help='sim seconds of each lockstep run after its goal (default %(default)s'
                          ' = t_s + 2, the demo)')
     ap.add_argument('--sections', nargs='+',
-                    default=['controller', 'sim', 'realtime', 'lockstep', 'goal'],
-                    choices=['controller', 'sim', 'realtime', 'lockstep', 'goal'],
-                    help='goal = the wall time of `ptc goal` calls against a running stack')
+                    default=['controller', 'sim', 'realtime', 'lockstep', 'goal', 'planner'],
+                    choices=['controller', 'sim', 'realtime', 'lockstep', 'goal', 'planner'],
+                    help='goal = the wall time of `ptc goal` calls against a running stack; '
+                         'planner = the realtime loop while goals are planned')
+    ap.add_argument('--planner-variants', nargs='+', default=list(DEFAULT_PLANNER),
+                    choices=list(PLANNER_VARIANTS),
+                    help='planner section: process / thread = --reach goal_aware with that '
+                         '--planner; none = the same goals with the paper reach (no planning)')
+    ap.add_argument('--planner-duration', type=float, default=30.0,
+                    help='planner section: wall seconds of goals per variant, split over the '
+                         'rounds (default %(default)s)')
+    ap.add_argument('--planner-rounds', type=int, default=3,
+                    help='planner section: interleaved rounds of every variant (default '
+                         '%(default)s; the order rotates, so load drift hits all alike)')
+    ap.add_argument('--planner-loop-seconds', type=float, default=15.0,
+                    help='planner section, in process (no ROS): seconds of the 500 Hz loop per '
+                         'variant, split over the rounds (default %(default)s; 0 = skip)')
+    ap.add_argument('--planner-goal-period', type=float, default=0.6,
+                    help='planner section: seconds between goals (default %(default)s)')
     ap.add_argument('--lockstep-variants', nargs='+', default=list(DEFAULT_LOCKSTEP),
                     choices=list(LOCKSTEP_VARIANTS))
     ap.add_argument('--realtime-variants', nargs='+', default=list(REALTIME_VARIANTS),
@@ -114,6 +133,17 @@ def main(argv=None) -> int:
     if 'goal' in args.sections:
         print('bench perf: ptc goal against a running stack', flush=True)
         res['goal_cli'] = run_goal_cli(out)
+        save()
+    if 'planner' in args.sections:
+        print(f'bench perf: realtime while planning goals, planners {args.planner_variants}, '
+              f'{args.planner_rounds} rounds', flush=True)
+        if args.planner_loop_seconds > 0:
+            res['planner_loop'] = run_planner_loop(
+                tuple(args.planner_variants), args.planner_loop_seconds,
+                args.planner_goal_period, args.planner_rounds)
+            save()
+        res['planner'] = run_planner(out, tuple(args.planner_variants), args.planner_duration,
+                                     args.planner_goal_period, args.planner_rounds)
         save()
     res['elapsed_s'] = time.monotonic() - t_all
     save()

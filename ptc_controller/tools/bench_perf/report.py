@@ -248,9 +248,79 @@ def write_report(res, path, baseline=None):
                 f"{_fmt(v['controller_diagnostics_us']['p50'])} | "
                 f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
     lines += goal_report_lines(res.get('goal_cli'))
+    lines += planner_loop_table(res.get('planner_loop'))
+    lines += planner_table(res.get('planner'))
     if res.get('notes'):
         lines += ['', '## Notes', ''] + [f'- {n}' for n in res['notes']]
     Path(path).write_text('\n'.join(lines) + '\n')
+
+
+def planner_table(pl):
+    """report.md's section 5: the real-time loop while goals are planned (issue 13)."""
+    if not pl:
+        return []
+    first = next(iter(pl.values()))
+    lines = ['', f"## Real time while planning goals (a goal every {first['goal_period_s']} s, "
+             f"case 1, no recorder, default scheduling; {first.get('rounds_run', 1)} interleaved "
+             'rounds)', '',
+             '| planner | states | answered before next | state->cmd p50 / p99 / max [ms] | '
+             'ctl callback->cmd p99 / max [ms] | ctl step p99 / max [us] | ctl inter-arrival '
+             'max [ms] | missed ticks | goals sent / windows started / superseded | plan '
+             'latency median / max [ms] | plan wall median / max [ms] | CPU % |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for name, v in pl.items():
+        lat, cb, st = v['latency_ms'], v['controller_recv_to_cmd_ms'], v['controller_step_us']
+        p = v['plans']
+        lines.append(
+            f"| {name} ({' '.join(v['options'])}) | {v['states']} | "
+            f"{_fmt(_pct(v['answered_before_next_fraction']), 2)} % | {_fmt(lat['p50'], 2)} / "
+            f"{_fmt(lat['p99'], 2)} / {_fmt(lat['max'], 2)} | {_fmt(cb['p99'], 2)} / "
+            f"{_fmt(cb['max'], 2)} | {_fmt(st['p99'])} / {_fmt(st['max'])} | "
+            f"{_fmt(v['inter_arrival_ms']['max'], 2)} | {v['missed_ticks']} | "
+            f"{v['goals_sent']} / {p['windows_started']} / {_fmt(v['plans']['superseded'])} | "
+            f"{_fmt(p['latency_ms']['p50'])} / {_fmt(p['latency_ms']['max'])} | "
+            f"{_fmt(p['plan_wall_ms']['p50'])} / {_fmt(p['plan_wall_ms']['max'])} | "
+            f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
+    for name, v in pl.items():
+        rounds = '; '.join(
+            f"{_fmt(_pct(r['answered_before_next_fraction']), 1)} %, p99 "
+            f"{_fmt(r['latency_p99_ms'], 2)} ms, step max {_fmt(r['controller_step_max_us'])} us, "
+            f"plan latency max {_fmt(r['plan_latency_max_ms'])} ms" for r in v.get('rounds', []))
+        lines += ['', f"- {name}, per round (answered before next, state->cmd p99, slowest "
+                  f"step, slowest plan): {rounds}"]
+    lines += ['', 'Plan latency = goal received by the controller -> the tick that starts its '
+              'window; plan wall = GoalPlan.wall_s (in the planner); CPU % "planner" = the '
+              'worker process (the thread planner\'s CPU is in "controller").']
+    return lines
+
+
+def planner_loop_table(pl):
+    """report.md's section 5, in process: the 500 Hz loop's ticks while goals are planned."""
+    if not pl:
+        return []
+    first = next(iter(pl.values()))
+    lines = ['', '## 500 Hz loop in process while planning goals (no ROS, no simulator; '
+             f"{first['rounds_run']} interleaved rounds)", '',
+             '| planner | ticks | goals / plans taken | wake-up lateness p50 / p99 / max [us] | '
+             'tick (take + step) p50 / p99 / max [us] | not running inside the tick p99 / max '
+             '[us] | slots missed (woken > 2 ms late + skipped) | slowest tick per round '
+             '[us] |',
+             '|---|---|---|---|---|---|---|---|']
+    for name, v in pl.items():
+        la, tk, nr = v['late_us'], v['tick_us'], v['not_running_us']
+        per = ', '.join(_fmt(r['tick_max_us'], 0) for r in v['rounds'])
+        lines.append(
+            f"| {name} | {v['ticks']} | {v['goals']} / {v['plans_taken']} | {_fmt(la['p50'])} / "
+            f"{_fmt(la['p99'])} / {_fmt(la['max'])} | {_fmt(tk['p50'])} / {_fmt(tk['p99'])} / "
+            f"{_fmt(tk['max'])} | {_fmt(nr['p99'])} / {_fmt(nr['max'])} | "
+            f"{v['late_ticks'] + v['skipped_slots']} of {v['slots']} | {per} |")
+    lines += ['', 'Not running = tick wall time - its thread CPU time (preempted, or waiting for '
+              'the GIL).']
+    return lines
+
+
+def _pct(x):
+    return None if x is None else 100.0 * x
 
 
 def _round(v):
