@@ -30,7 +30,6 @@ Safety rules (README "Safety and bad input"):
   drops to holding the pose of the next state, so it recovers by itself;
 - no callback lets an exception escape (a failing step is handled like a withheld command).
 """
-import argparse
 import sys
 import time
 
@@ -42,18 +41,16 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from ptc_controller.core.controller import REACH_MODES, PredefinedTimeController
-from ptc_controller.core.model import RobotModel
-from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.diagnostics import Diagnostics
-from ptc_controller.node.goal_planner import GIL_SWITCH_S, PLANNERS, PlannerFailure, make_planner
-from ptc_controller.node.settings import load_settings
+from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
+from ptc_controller.node.controller_cli import build_controller, parse_args
+from ptc_controller.node.goal_planner import GIL_SWITCH_S, PlannerFailure, make_planner
 from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
                                      stamp_to_sec)
 from ptc_msgs_py.fastpath import message_path
 from ptc_msgs_py.goal_status import GoalStatus, goal_key
-from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
+from ptc_msgs_py.loop import WaitLoop, apply_scheduling, settle_before_loop
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 from ptc_msgs_py.tickstats import TickStats
 
@@ -70,39 +67,6 @@ STEP_PARTS = ('model', 'tasks', 'hierarchy', 'mapping')   # StepResult.timings i
 # without diagnostics) and the step's parts (model_ns ... mapping_ns, StepResult.timings).
 STATS_SERIES = ('recv_ns', 'stamp_ns', 'step_ns', 'cmd_ns', 'cmd_ready_ns', 'diag_build_ns',
                 'diag_publish_ns') + tuple(f'{k}_ns' for k in STEP_PARTS)
-
-
-def parse_args(argv):
-    ap = argparse.ArgumentParser(prog='ptc controller', description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--controller', choices=('stc', 'pd'), default=None,
-                    help='stc = TBG + super-twisting (the paper), pd = the PD-like baseline')
-    ap.add_argument('--gains', default=None,
-                    help='gain set name: config/gains_<NAME>.yaml (paper, derived, ...) or a path')
-    ap.add_argument('--model-scale', type=float, default=None,
-                    help="scale of the controller model's inertial parameters (paper: 0.8)")
-    ap.add_argument('--t-s', type=float, default=None, help='predefined convergence time [s]')
-    ap.add_argument('--params', default=None,
-                    help='controller YAML (default: the installed config/controller.yaml)')
-    ap.add_argument('--torque-limit', type=float, default=TORQUE_LIMIT_NM,
-                    help="the simulator's actuator limit [N m] (default 20): a command beyond "
-                         f'{REJECT_FACTOR:g}x it is withheld, never published')
-    ap.add_argument('--no-posture', action='store_true',
-                    help="drop the null-space posture/damping level (the paper's two levels only)")
-    ap.add_argument('--reach', choices=REACH_MODES, default=None,
-                    help="goal_aware (controller.yaml's default) = each goal planned (IK goal "
-                         'configuration q*, joint TBG path, feasibility) off the control path, '
-                         "q* published on /ptc/goal_configuration; paper = the paper's reach "
-                         'exactly (Section 5)')
-    ap.add_argument('--planner', choices=PLANNERS, default='process',
-                    help='goal_aware: where goals are planned: process = a worker process '
-                         '(default; shares no GIL with the loop), thread = a worker thread')
-    ap.add_argument('--diagnostics-every', type=int, default=1,
-                    help='publish diagnostics every N control ticks (default 1 = every tick)')
-    add_loop_arguments(ap, 'cdr = pre-serialized command/diagnostics and a raw /joint_states '
-                           'parser (default); rclpy = message objects converted by rclpy')
-    args, ros_args = ap.parse_known_args(argv)
-    return args, ros_args
 
 
 class ControllerNode:
@@ -393,17 +357,6 @@ def planner_note(ctl):
     return f' (planner: {ctl.planner.kind}' + (f', pid {pid})' if pid else ')')
 
 
-def build_controller(args):
-    """Settings from YAML + command line -> (settings, PredefinedTimeController)."""
-    settings = load_settings(params_file=args.params, controller=args.controller,
-                             gains=args.gains, model_scale=args.model_scale, t_s=args.t_s,
-                             reach=args.reach)
-    model = RobotModel(inertia_scale=settings.model_scale)
-    controller = PredefinedTimeController(model, settings.gains, kind=settings.controller,
-                                          posture=not args.no_posture, reach=settings.reach)
-    return settings, controller
-
-
 def make_spin(node, executor, args, settings):
     """The loop's wait: the wait-set loop (default) or rclpy's ``spin_once``."""
     if args.executor != 'waitset':
@@ -414,7 +367,7 @@ def make_spin(node, executor, args, settings):
 
 
 def main(argv=None) -> int:
-    args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
+    args, ros_args = parse_args(sys.argv[1:] if argv is None else argv, __doc__)
     stop = StopFlag().install()
     try:
         if not (np.isfinite(args.torque_limit) and args.torque_limit > 0.0):

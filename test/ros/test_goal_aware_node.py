@@ -91,15 +91,19 @@ def fk_residual(q, p, Q):
                float(np.linalg.norm(np.asarray(Re) - matrix_from_quaternion(Q))))
 
 
-def test_default_reach_has_no_planner_and_no_goal_configuration_topic():
+def test_paper_reach_has_no_planner_and_no_goal_configuration_topic():
     ctl, fake = make_node(reach='paper')
     assert ctl.planner is None and GOAL_CONFIGURATION not in fake.pubs
 
 
-def test_cli_reach_option():
-    from ptc_controller.node.controller_node import parse_args
-    assert parse_args([])[0].reach == 'paper'
-    assert parse_args(['--reach', 'goal_aware'])[0].reach == 'goal_aware'
+def test_cli_reach_option_and_the_default_from_controller_yaml():
+    # deferred: the settings read the installed controller.yaml (as the node does)
+    from ptc_controller.node.controller_cli import build_controller, parse_args
+    assert parse_args([])[0].reach is None          # None: controller.yaml decides
+    settings, ctl = build_controller(parse_args([])[0])
+    assert settings.reach == 'goal_aware' and ctl.reach == 'goal_aware'
+    settings, ctl = build_controller(parse_args(['--reach', 'paper'])[0])
+    assert settings.reach == 'paper' and ctl.reach == 'paper'
     with pytest.raises(SystemExit):
         parse_args(['--reach', 'bogus'])
 

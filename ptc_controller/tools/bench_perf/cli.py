@@ -135,20 +135,25 @@ def main(argv=None) -> int:
         res['goal_cli'] = run_goal_cli(out)
         save()
     if 'planner' in args.sections:
-        print(f'bench perf: realtime while planning goals, planners {args.planner_variants}, '
-              f'{args.planner_rounds} rounds', flush=True)
-        if args.planner_loop_seconds > 0:
-            res['planner_loop'] = run_planner_loop(
-                tuple(args.planner_variants), args.planner_loop_seconds,
-                args.planner_goal_period, args.planner_rounds)
-            save()
-        res['planner'] = run_planner(out, tuple(args.planner_variants), args.planner_duration,
-                                     args.planner_goal_period, args.planner_rounds)
-        save()
+        planner_section(args, res, out, save)
     res['elapsed_s'] = time.monotonic() - t_all
     save()
     print((out / 'report.md').read_text())
     return 0
+
+
+def planner_section(args, res, out, save):
+    """Section 6: the 500 Hz loop in process, then realtime over DDS, while planning."""
+    print(f'bench perf: realtime while planning goals, planners {args.planner_variants}, '
+          f'{args.planner_rounds} rounds', flush=True)
+    if args.planner_loop_seconds > 0:
+        res['planner_loop'] = run_planner_loop(
+            tuple(args.planner_variants), args.planner_loop_seconds,
+            args.planner_goal_period, args.planner_rounds)
+        save()
+    res['planner'] = run_planner(out, tuple(args.planner_variants), args.planner_duration,
+                                 args.planner_goal_period, args.planner_rounds)
+    save()
 
 
 def controller_section(args, res, trajs):

@@ -1,0 +1,56 @@
+"""``ptc controller``'s command line: its options (ROS arguments passed through) and the
+controller they build from config/controller.yaml (node/settings.py)."""
+import argparse
+
+from ptc_controller.core.controller import REACH_MODES, PredefinedTimeController
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
+from ptc_controller.node.goal_planner import PLANNERS
+from ptc_controller.node.settings import load_settings
+from ptc_msgs_py.loop import add_loop_arguments
+
+
+def parse_args(argv, description=None):
+    """(options, the ROS arguments left for rclpy); ``description``: the --help text (the
+    node module's docstring)."""
+    ap = argparse.ArgumentParser(prog='ptc controller', description=description or __doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--controller', choices=('stc', 'pd'), default=None,
+                    help='stc = TBG + super-twisting (the paper), pd = the PD-like baseline')
+    ap.add_argument('--gains', default=None,
+                    help='gain set name: config/gains_<NAME>.yaml (paper, derived, ...) or a path')
+    ap.add_argument('--model-scale', type=float, default=None,
+                    help="scale of the controller model's inertial parameters (paper: 0.8)")
+    ap.add_argument('--t-s', type=float, default=None, help='predefined convergence time [s]')
+    ap.add_argument('--params', default=None,
+                    help='controller YAML (default: the installed config/controller.yaml)')
+    ap.add_argument('--torque-limit', type=float, default=TORQUE_LIMIT_NM,
+                    help="the simulator's actuator limit [N m] (default 20): a command beyond "
+                         f'{REJECT_FACTOR:g}x it is withheld, never published')
+    ap.add_argument('--no-posture', action='store_true',
+                    help="drop the null-space posture/damping level (the paper's two levels only)")
+    ap.add_argument('--reach', choices=REACH_MODES, default=None,
+                    help="goal_aware (controller.yaml's default) = each goal planned (IK goal "
+                         'configuration q*, joint TBG path, feasibility) off the control path, '
+                         "q* published on /ptc/goal_configuration; paper = the paper's reach "
+                         'exactly (Section 5)')
+    ap.add_argument('--planner', choices=PLANNERS, default='process',
+                    help='goal_aware: where goals are planned: process = a worker process '
+                         '(default; shares no GIL with the loop), thread = a worker thread')
+    ap.add_argument('--diagnostics-every', type=int, default=1,
+                    help='publish diagnostics every N control ticks (default 1 = every tick)')
+    add_loop_arguments(ap, 'cdr = pre-serialized command/diagnostics and a raw /joint_states '
+                           'parser (default); rclpy = message objects converted by rclpy')
+    args, ros_args = ap.parse_known_args(argv)
+    return args, ros_args
+
+
+def build_controller(args):
+    """Settings from YAML + command line -> (settings, PredefinedTimeController)."""
+    settings = load_settings(params_file=args.params, controller=args.controller,
+                             gains=args.gains, model_scale=args.model_scale, t_s=args.t_s,
+                             reach=args.reach)
+    model = RobotModel(inertia_scale=settings.model_scale)
+    controller = PredefinedTimeController(model, settings.gains, kind=settings.controller,
+                                          posture=not args.no_posture, reach=settings.reach)
+    return settings, controller
