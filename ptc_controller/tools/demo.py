@@ -15,6 +15,8 @@ from pathlib import Path
 
 from ptc_controller.core import cases
 from ptc_controller.core import gains as params
+from ptc_controller.core import paths
+from ptc_controller.core.controller import REACH_MODES
 from ptc_controller.tools import launcher as launch
 from ptc_controller.tools import metrics
 from ptc_controller.tools.stack import START_TIMEOUT_S, Scenario, Stack
@@ -123,6 +125,9 @@ def parse_args(argv):
                     help="Table 1 case (default 3: model scale 0.8 + 2 sin t N disturbance)")
     ap.add_argument('--controller', choices=('stc', 'pd'), default='stc')
     ap.add_argument('--gains', default='derived', help='gain set (derived, paper, or a name)')
+    ap.add_argument('--reach', choices=REACH_MODES, default=None,
+                    help="goal_aware (controller.yaml's default) or paper (the paper's reach "
+                         'exactly)')
     ap.add_argument('--model-scale', type=float, default=None,
                     help='override the case default (1.0 for cases 1-2, 0.8 for case 3)')
     dist = ap.add_mutually_exclusive_group()
@@ -141,10 +146,13 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     a = parse_args(sys.argv[1:] if argv is None else argv)
-    sc = Scenario(case=a.case, controller=a.controller, gains=a.gains,
+    reach = a.reach or params.read_yaml(paths.config_path('controller.yaml')).get(
+        'reach', 'goal_aware')                     # recorded and passed explicitly
+    sc = Scenario(case=a.case, controller=a.controller, gains=a.gains, reach=reach,
                   model_scale=a.model_scale, disturbance=a.disturbance, t_s=a.t_s,
                   duration=a.duration, mode=a.mode, out=a.out).resolved()
-    print(f'ptc demo: case {sc.case}, {sc.controller} controller, gains {sc.gains}, model '
+    print(f'ptc demo: case {sc.case}, {sc.controller} controller, reach {sc.reach}, '
+          f'gains {sc.gains}, model '
           f'scale {sc.model_scale}, disturbance {"on" if sc.disturbance else "off"}, {sc.mode}')
     install_stop_handlers()
     try:

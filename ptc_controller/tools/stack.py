@@ -32,6 +32,7 @@ class Scenario:
     case: int = 3
     controller: str = 'stc'
     gains: str = 'derived'
+    reach: str = None       # 'goal_aware' | 'paper'; None: the controller's controller.yaml
     model_scale: float = None
     disturbance: bool = None
     t_s: float = None
@@ -74,11 +75,13 @@ def node_commands(sc: Scenario, gains_t_s=None):
            '--model-scale', sc.model_scale]
     if sc.t_s is not None:
         ctl += ['--t-s', sc.t_s]
+    if sc.reach is not None:
+        ctl += ['--reach', sc.reach]
     if sc.stats:
         sim += ['--stats', sc.logs / 'sim_stats.json']
         ctl += ['--stats', sc.logs / 'controller_stats.json']
     meta = dict(case=sc.case, controller=sc.controller, gains=sc.gains,
-                model_scale=sc.model_scale, disturbance=sc.disturbance,
+                reach=sc.reach or 'controller.yaml', model_scale=sc.model_scale, disturbance=sc.disturbance,
                 t_s=sc.t_s if gains_t_s is None else gains_t_s, mode=sc.mode,
                 git_revision=git_revision(), **sc.extra_meta)
     rec = [ptc, 'record', '-o', sc.out]
