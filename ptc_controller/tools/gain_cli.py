@@ -82,7 +82,7 @@ def _from_reaches(args, base):
                                 disturbance=not args.no_disturbance, smooth=args.smooth,
                                 max_iterations=args.iterations, k1=_vec(args.k1, 'k1'),
                                 reach=args.reach)
-    last = res['history'][-1]
+    last = res['history'][-2 if res['stopped'] else -1]   # the round of the kept gains
     print(f'ptc gains: bounds of {len(problems)} reaches covered by the gains in the runs made '
           f'with them (margin {args.margin}): {res["covered"]} after '
           f'{len(res["history"]) - 1} derivation(s); {last["converged_tf"]}/{len(problems)} '
@@ -99,6 +99,7 @@ def _from_reaches(args, base):
                        'over the reaches (M_set_by_reach: the reach that set each M)',
         'iterations': res['history'],
         'bounds_covered': res['covered'],
+        'stopped': res['stopped'],
         'b_identified_min': round(res['b_identified_min'], 4),
         'covered_with_identified_b_no_margin': res['covered_with_identified_b'],
         'achieved_margin_final': list(last.get('achieved_margin') or []),

@@ -343,20 +343,32 @@ def derive_from_run(case, base, margin=1.1, b_min=None, model_scale=0.8, disturb
     return fixed_point(measure, base, margin, b_min, max_iterations, k1, progress)
 
 
-def fixed_point(measure, base, margin, b_min, max_iterations, k1, progress):
+def fixed_point(measure, base, margin, b_min, max_iterations, k1, progress, no_gain_stop=False):
     """Measure-derive-remeasure until the derived gains cover the bounds measured with them.
 
     ``measure(gains, iteration)`` -> (bounds dict with L, M, b_hat; provenance entry).
+    ``no_gain_stop`` (entries with 'converged_tf', gain_reaches.py): stop as soon as a round
+    converges no more reaches than the one before and keep that earlier round's gains (larger
+    gains that buy nothing only chatter more; measured over 12 reaches: 11 converged from round
+    1 on while k2 kept growing, to divergence in round 8).
     Returns a dict: L, M (the bounds the final gains were derived from), k1, k2, b_min,
-    covered (bool), history (one entry per round), gains.
+    covered (bool), history (one entry per round), gains, stopped (why, or None).
     """
     gains, history = base, []
     L = np.zeros(6)
     M = np.zeros(6)
     k1_d = k2_d = None
-    covered = False
+    covered, stopped, prev = False, None, None
     for it in range(max_iterations + 1):
         meas, entry = measure(gains, it)
+        if (no_gain_stop and it >= 2 and
+                entry['converged_tf'] <= history[-1]['converged_tf']):
+            history.append(entry)
+            L, M, k1_d, k2_d, gains = prev
+            stopped = (f'round {it} converged {entry["converged_tf"]} reaches, no more than '
+                       f'round {it - 1}: round {it - 1}\'s gains kept')
+            progress(f'ptc gains: {stopped}')
+            break
         if k1_d is not None:
             ok = satisfies(k1_d, k2_d, meas['M'], meas['L'], base.t_s, b_min, margin)
             entry['covered_with_margin'] = [bool(v) for v in ok]
@@ -372,10 +384,14 @@ def fixed_point(measure, base, margin, b_min, max_iterations, k1, progress):
         if covered or it == max_iterations:
             break
         # bounds only grow: every run so far must be covered by the next gains
+        prev = (L, M, k1_d, k2_d, gains)
         L, M = np.maximum(L, meas['L']), np.maximum(M, meas['M'])
         k1_d, k2_d = derive(L, M, margin, base.t_s, k1_min=min(base.k1), k1=k1, b_min=b_min)
         gains = params.with_gains(base, k1=tuple(k1_d), k2=tuple(k2_d))
-    return _identified_check(history, k1_d, k2_d, base, b_min, L, M, covered, gains)
+    out = _identified_check(history[:-1] if stopped else history, k1_d, k2_d, base, b_min, L,
+                            M, covered, gains)
+    out.update(history=history, stopped=stopped)
+    return out
 
 
 def _identified_check(history, k1_d, k2_d, base, b_min, L, M, covered, gains):

@@ -37,7 +37,8 @@ def derive_from_reaches(problems, base, margin=1.1, b_min=None, model_scale=0.8,
             meas = measure_run(run, gains, b_min, smooth)
             metas.append((meas, run_entry(it, run, gains, meas)))
         return combine_reaches(metas, it, gains)
-    return fixed_point(measure, base, margin, b_min, max_iterations, k1, progress)
+    return fixed_point(measure, base, margin, b_min, max_iterations, k1, progress,
+                       no_gain_stop=True)
 
 
 def combine_reaches(metas, it, gains):

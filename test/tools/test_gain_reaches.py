@@ -59,6 +59,11 @@ def test_committed_reaches_set_is_what_its_last_round_derived():
                       k1_min=8.0, b_min=d['b_min'])
     np.testing.assert_allclose(gs.gains.k1, k1, rtol=1e-5)
     np.testing.assert_allclose(gs.gains.k2, k2, rtol=1e-5)
-    # the bounds only grow: every round's measured bounds are below the ones derived from
-    for r in rounds[:-1]:
-        assert np.all(np.array(r['M_measured']) <= np.array(d['M']) + 1e-9)
+    # the bounds only grow: every round before the kept gains' own is covered by the bounds
+    # they were derived from (a stopped derivation also measured one more round)
+    used = rounds[:-2] if d['source']['stopped'] else rounds[:-1]
+    assert used
+    for r in used:
+        # (the round records keep 4 decimals, the derivation block 6)
+        assert np.all(np.array(r['M_measured']) <= np.array(d['M']) + 1e-4)
+    np.testing.assert_allclose(rounds[len(used)]['k2'], gs.gains.k2, rtol=1e-5)
