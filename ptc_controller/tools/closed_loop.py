@@ -42,10 +42,13 @@ def set_goal(controller, t, goal_p, goal_q, q, qd):
 
 
 def run(controller, q0, goal, steps, disturbance=False, on_tick=None, dt=PERIOD_S,
-        torque_limit=TORQUE_LIMIT_NM):
+        torque_limit=TORQUE_LIMIT_NM, qd0=None, t0=0.0):
     """Run ``controller`` (``set_goal(t, p, Q)``, ``step(t, q, qd)`` -> result with
-    ``actuator_torque``) from rest at ``q0`` towards ``goal`` = (p, Q wxyz) for ``steps``
-    periods. ``on_tick(k, t, q, qd, result)`` sees every tick (k = 0..steps).
+    ``actuator_torque``) from ``q0`` (at rest, or with the joint velocities ``qd0``) towards
+    ``goal`` = (p, Q wxyz) for ``steps`` periods, the World's clock starting at ``t0`` (the
+    goal's time; the disturbance is a function of that clock, so a chain of reaches started
+    at each previous reach's end time sees it continue). ``on_tick(k, t, q, qd, result)``
+    sees every tick (k = 0..steps).
 
     Returns a dict of arrays: t, q, qd (steps + 1), tau9 (commanded, steps + 1), applied (9
     per period), clamped (per period: any actuator clamped) and rejected_commands (int).
@@ -58,7 +61,8 @@ def run(controller, q0, goal, steps, disturbance=False, on_tick=None, dt=PERIOD_
     out = {k: [] for k in ('t', 'q', 'qd', 'tau9', 'applied', 'clamped')}
     rejected = 0
     try:
-        world.reset(np.asarray(q0, float), np.zeros(NV))
+        world.reset(np.asarray(q0, float),
+                    np.zeros(NV) if qd0 is None else np.asarray(qd0, float), time=t0)
         for k in range(steps + 1):
             t = world.time
             q, qd = world.state()

@@ -1,53 +1,51 @@
-"""Past the paper: a seeded sweep of random reaches, and the in-process runner it shares with
-the TSID peer comparison of ``ptc bench paper``.
+"""Past the paper: a seeded sweep of random reaches, independent and chained, in-process.
 
-Everything here is **in-process, without ROS**: a PyBullet ``ptc_sim.world.World`` and the
-controller (``PredefinedTimeController`` or ``peer_tsid.TsidReach``) stepped directly in one
-loop at 2 ms, the controller's torque applied on the next period (what the lockstep nodes
-do). The figures of merit are computed from the loop's own arrays the way
-``ptc_controller.tools.metrics`` computes them from a recording: the pose error from the plant's
-joint state with the true model's forward kinematics (position norm and |vec(Q_d* x Q)|,
-corrected eq. 31), the applied (clamped) actuator torques, the arm joints against their
-hard limits and pi/2 rad/s.
+Everything here is **in-process, without ROS**: a PyBullet World and the controller stepped
+directly at 2 ms (``sweep_sim.simulate``, also what the TSID peer comparison of ``ptc bench
+paper`` runs; its figures of merit are described there).
 
-Sweep problems (``make_problems``, seeded): a start configuration and a goal configuration
-drawn independently, arm joints uniformly inside their limits *outside* the 10 % joint-limit
-buffers, base x, y uniform in +-``base_range`` m and yaw in +-pi; the goal pose is the forward
-kinematics of the goal configuration (so it is reachable). Each problem runs at every t_s of
-``T_S_VALUES`` under every condition of ``CONDITIONS``; one run lasts t_s + ``after_s``.
+Independent reaches (``make_problems``, seeded): a start configuration and a goal
+configuration drawn independently, arm joints uniformly inside their limits *outside* the
+10 % joint-limit buffers, base x, y uniform in +-``base_range`` m and yaw in +-pi; the goal
+pose is the forward kinematics of the goal configuration (so it is reachable); each starts
+from rest at t = 0. Chained reaches (``--chains N --chain-length L``, ``sweep_chain``): each
+goal from wherever the previous reach left the robot (its end state (q, qd) exactly), the
+goals drawn the same way. Each problem or chain runs at every t_s of ``T_S_VALUES`` under
+every condition of ``CONDITIONS``; one reach lasts t_s + ``after_s``.
 
-``--reach goal_aware`` (``run_sweep(reach=...)``) runs the issue-13 goal-aware reach
-(core/controller.py): the goal plan (IK q*, joint path, feasibility; core/goal_plan.py) is
-computed synchronously at tick 0 by ``closed_loop.set_goal`` and its verdicts are kept per
-run (``goal_plan``); the default is the paper's reach, unchanged.
+``--reach`` (``run_sweep(reach=...)``, default ``'goal_aware'``): the controller's reach
+(core/controller.py); a goal-aware reach's goal plan (IK q*, joint path, feasibility;
+core/goal_plan.py) is computed synchronously at its first tick by ``closed_loop.set_goal`` and
+its verdicts are kept per run (``goal_plan``). ``--controller tsid-minjerk`` runs the TSID
+peer on the same problems and conditions.
+
+The JSON (``--out``) has one row per run: its inputs (mode, problem or chain and link,
+condition, t_s, controller, reach, start state, clock, goal), its figures of merit, its
+verdict ``ok`` (converged at t_f without a hard-limit crossing) and, for a failure, its causes
+(``sweep_causes``); ``summary`` (independent) and ``chained_summary`` per condition and t_s.
 """
 import argparse
 import json
 import math
-import os
-import re
 import sys
-import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
-from functools import lru_cache
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
-from ptc_controller.core import paths
-from ptc_controller.core.controller import PredefinedTimeController
-from ptc_controller.core.gains import load_gains
-from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import ARM, PERIOD_S, TORQUE_LIMIT_NM
-from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
-from ptc_controller.tools import closed_loop as loop
-from ptc_controller.tools.metrics import ORIENTATION_BOUND, POSITION_BOUND_M
-from ptc_controller.tools.peer_tsid import TsidReach
+from ptc_controller.core.rotations import quaternion_from_matrix
+from ptc_controller.tools import sweep_causes as SC
+from ptc_controller.tools.sweep_chain import make_chains, run_chain
+from ptc_controller.tools.sweep_sim import (make_controller, plan_figures,  # noqa: F401
+                                            pose_error, reach_figures, rerun, scaled_urdf,
+                                            simulate, true_model)
 
 T_S_VALUES = (1.0, 2.0, 4.0, 8.0)
-# condition -> (model scale, disturbance on, gain set)
+# condition -> model scale, disturbance on, gain set (of the stc controller), description;
+# a condition is one line here (its target: sweep_causes.target_fraction, or a 'target' key)
 DEFAULT_CONDITIONS = ('nominal', 'uncertain_derived')
 CONDITIONS = {
     'nominal': dict(model_scale=1.0, disturbance=False, gains='paper',
@@ -57,39 +55,11 @@ CONDITIONS = {
     'uncertain_derived': dict(model_scale=0.8, disturbance=True, gains='derived',
                               text='0.8 model + 2 sin(t) N force, derived gains'),
 }
+REACH_MODES = ('paper', 'goal_aware')
+DEFAULT_REACH = 'goal_aware'
+CONTROLLERS = ('stc', 'pd', 'tsid-minjerk', 'tsid-constant')
+PEER_CONTROLLER = 'tsid-minjerk'
 DIVERGED_SPEED = 1e3   # rad/s: a run whose arm got faster than this is counted as diverged
-
-
-# ------------------------------------------------------------------ helpers
-@lru_cache(maxsize=1)
-def true_model():
-    return RobotModel()
-
-
-def pose_error(q, goal_p, goal_q, model=None):
-    """(|e_p| [m], |e_Q|) of configuration q against the goal (true model's FK)."""
-    model = model or true_model()
-    p, R = model.ee_pose(q)
-    _, ex, ey, ez = relative_quaternion(quaternion_from_matrix(R), tuple(goal_q))
-    return float(np.linalg.norm(p - goal_p)), math.sqrt(ex * ex + ey * ey + ez * ez)
-
-
-def scaled_urdf(factor, directory=None):
-    """A copy of the project's URDF with every mass and inertia multiplied by ``factor``
-    (what model.scale_inertias does to the controller's Pinocchio model): the TSID peer's
-    model in the paper's case 3. Returns the path (cached per factor in ``directory``)."""
-    src = Path(paths.urdf_path())
-    directory = Path(directory or tempfile.gettempdir()) / f'ptc_urdf_scaled_{os.getuid()}'
-    directory.mkdir(parents=True, exist_ok=True)
-    out = directory / f'youbot_scaled_{factor:g}.urdf'
-    text = src.read_text()
-
-    def num(m):
-        return f'{m.group(1)}"{float(m.group(2)) * factor!r}"'
-    text = re.sub(r'(<mass\s+value=)"([^"]+)"', num, text)
-    text = re.sub(r'(\bi(?:xx|yy|zz|xy|xz|yz)=)"([^"]+)"', num, text)
-    out.write_text(text)
-    return out
 
 
 def _percentiles(x):
@@ -100,117 +70,7 @@ def _percentiles(x):
             'max': float(x.max()), 'n': int(x.size)}
 
 
-# ------------------------------------------------------------------ one in-process run
-def make_controller(controller, gains_name, t_s, model_scale, tsid_options=None,
-                    reach='paper'):
-    """('stc'|'pd', gain set) -> PredefinedTimeController (``reach``: 'paper' | 'goal_aware',
-    core/controller.py); 'tsid-constant'|'tsid-minjerk' -> TsidReach on the (scaled) URDF."""
-    if controller in ('stc', 'pd'):
-        gains = load_gains(gains_name, t_s=t_s)
-        return PredefinedTimeController(RobotModel(inertia_scale=model_scale), gains,
-                                        kind=controller, reach=reach)
-    if controller.startswith('tsid-'):
-        opts = dict(kp_posture=0.0)
-        opts.update(tsid_options or {})
-        urdf = None if model_scale == 1.0 else scaled_urdf(model_scale)
-        return TsidReach(urdf_path=urdf, dt=PERIOD_S, torque_limit=TORQUE_LIMIT_NM,
-                         trajectory=controller.removeprefix('tsid-'), t_s=t_s, **opts)
-    raise ValueError(f'unknown controller {controller!r}')
-
-
-def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0,
-             disturbance=False, after_s=2.0, tsid_options=None, trace=False, reach='paper'):
-    """One reach from rest at q0 to goal = (p, Q wxyz), goal at t = 0, for t_s + after_s
-    (``closed_loop.run``).
-
-    Returns a dict of figures of merit (module docstring); with ``trace`` also the arrays
-    t, e_p, e_Q, q, qd, tau9 (applied). ``reach='goal_aware'`` adds the goal plan's verdict,
-    feasibility and cost (``goal_plan``).
-    """
-    wall0 = time.perf_counter()
-    goal_p = np.asarray(goal[0], float)
-    goal_q = np.asarray(goal[1], float)
-    goal_q = goal_q / np.linalg.norm(goal_q)
-    ctl = make_controller(controller, gains, t_s, model_scale, tsid_options, reach)
-    is_tsid = controller.startswith('tsid-')
-    model = true_model()
-    n = int(round((t_s + after_s) / PERIOD_S))
-    tick = {k: np.zeros(n + 1) for k in ('e_p', 'e_q', 'step_time')}
-    tick.update({k: np.zeros(n + 1, bool) for k in ('damped', 'limits_on')})
-
-    def on_tick(k, t, q, qd, r):    # closed_loop.run's callback signature
-        tick['e_p'][k], tick['e_q'][k] = pose_error(q, goal_p, goal_q, model)
-        if is_tsid:
-            tick['step_time'][k] = ctl.last_step_time_s
-            return
-        tick['step_time'][k] = r.timings['total']
-        tick['damped'][k] = r.damping_active             # pose level near-singular
-        tick['limits_on'][k] = bool((r.limit_activation > 0.0).any())
-    run = loop.run(loop.TsidStepper(ctl) if is_tsid else ctl, q0, (goal_p, goal_q), n,
-                   disturbance, on_tick)
-    out = {'controller': controller, 'gains': gains if not is_tsid else None, 't_s': t_s,
-           'model_scale': model_scale, 'disturbance': bool(disturbance)}
-    out.update(reach_figures(run, tick, int(round(t_s / PERIOD_S)), model))
-    out['wall_s'] = time.perf_counter() - wall0
-    if not is_tsid:
-        k_f = int(round(t_s / PERIOD_S))
-        out['damped_time_s'] = float(tick['damped'].sum() * PERIOD_S)
-        out['damped_at_tf'] = bool(tick['damped'][k_f])
-        out['limit_active_at_tf'] = bool(tick['limits_on'][k_f])
-        out['limit_active_time_s'] = float(tick['limits_on'].sum() * PERIOD_S)
-        if ctl.goal_plan is not None:
-            out['goal_plan'] = plan_figures(ctl.goal_plan)
-    else:
-        out['qp_failures'] = int(ctl.failures)
-        out['tsid_options'] = {'kp_posture': 0.0, **(tsid_options or {})}
-    if trace:
-        out['trace'] = {'t': np.arange(n + 1) * PERIOD_S, 'e_p': tick['e_p'], 'e_Q': tick['e_q'],
-                        'q': run['q'], 'qd': run['qd'], 'tau9': run['applied']}
-    return out
-
-
-def plan_figures(plan):
-    """The JSON-able goal-time verdicts of a goal_plan.GoalPlan."""
-    out = {k: v for k, v in plan.info.items() if not k.startswith('q_star')}
-    out.update(verdict=plan.verdict, feasible=bool(plan.feasible), path_ok=bool(plan.path_ok),
-               via_bump=plan.delta is not None, wall_s=plan.wall_s, message=plan.message)
-    return out
-
-
-def reach_figures(run, tick, k_f, model):
-    """Figures of merit of one ``closed_loop.run`` with per-tick pose errors and step times."""
-    e_p, e_q, qs, qds = tick['e_p'], tick['e_q'], run['q'], run['qd']
-    n = len(e_p) - 1
-    ok = (e_p < POSITION_BOUND_M) & (e_q < ORIENTATION_BOUND)
-    bad = np.flatnonzero(~ok)
-    settle = (0.0 if not bad.size else (bad[-1] + 1) * PERIOD_S if bad[-1] < n else math.nan)
-    lo, hi = model.lower[ARM], model.upper[ARM]
-    margin_lo = (qs[:, ARM] - lo).min(axis=0)
-    margin_hi = (hi - qs[:, ARM]).min(axis=0)
-    crossing = float(max(0.0, -margin_lo.min(), -margin_hi.min()))
-    peak = np.abs(run['applied']).max(axis=0)
-    commanded_peak = np.abs(run['tau9'][:n]).max(axis=0)
-    return {
-        'e_p_tf_m': float(e_p[k_f]), 'e_Q_tf': float(e_q[k_f]),
-        'e_p_max_after_m': float(e_p[k_f:].max()), 'e_Q_max_after': float(e_q[k_f:].max()),
-        'e_p_initial_m': float(e_p[0]), 'e_Q_initial': float(e_q[0]),
-        'initial_rotation_deg': math.degrees(2.0 * math.asin(min(float(e_q[0]), 1.0))),
-        'converged_tf': bool(ok[k_f]), 'converged_after': bool(ok[k_f:].all()),
-        'settle_time_s': float(settle),
-        'peak_torque_nm': float(peak.max()), 'peak_torque_per_actuator_nm': peak.tolist(),
-        'peak_commanded_torque_nm': float(commanded_peak.max()),
-        'clamped_time_s': float(run['clamped'].sum() * PERIOD_S),
-        'rejected_commands': run['rejected_commands'],
-        'closest_to_lower_limit_rad': margin_lo.tolist(),
-        'closest_to_upper_limit_rad': margin_hi.tolist(),
-        'hard_limit_crossed': bool(crossing > 0.0), 'max_limit_crossing_rad': crossing,
-        'peak_arm_joint_speed_rad_s': float(np.abs(qds[:, ARM]).max()),
-        'step_time_median_s': float(np.median(tick['step_time'])),
-        'step_time_p99_s': float(np.percentile(tick['step_time'], 99)),
-    }
-
-
-# ------------------------------------------------------------------ the sweep
+# ------------------------------------------------------------------ the problems
 def sample_configuration(rng, base_range=0.5, buffer_fraction=0.1):
     """q (8,): arm joints uniform in [lower + beta, upper - beta] (outside the buffers),
     base x, y uniform in +-base_range [m], yaw uniform in +-pi."""
@@ -240,117 +100,200 @@ def make_problems(n, seed=0, base_range=0.5):
     return problems
 
 
+# ------------------------------------------------------------------ the runs
+def _label(task):
+    """The inputs every row of a task carries."""
+    return {'mode': task['mode'], 'condition': task['condition'], 't_s': task['t_s'],
+            'controller': task['controller'], 'reach': task['reach']}
+
+
 def _run_task(task):
-    problem, condition, t_s, after_s, reach = task
-    c = CONDITIONS[condition]
-    try:
-        r = simulate(problem['q0'], (problem['goal_p'], problem['goal_q']), 'stc',
-                     c['gains'], t_s, c['model_scale'], c['disturbance'], after_s,
-                     reach=reach)
-    except Exception as exc:     # a run that fails is reported, not hidden
-        r = {'error': f'{type(exc).__name__}: {exc}'}
-    r.update({'problem': problem['index'], 'condition': condition, 't_s': t_s})
-    return r
+    """One task -> its rows: an independent reach (one row) or a chain (one row per goal)."""
+    c = CONDITIONS[task['condition']]
+    args = (task['controller'], c['gains'], task['t_s'], c['model_scale'], c['disturbance'],
+            task['after_s'], task['reach'])
+    label = _label(task)
+    if task['mode'] == 'chained':
+        rows = run_chain(task['item'], *args, label=label)
+    else:
+        p = task['item']
+        row = {'problem': p['index'], 'q_goal': p['q_goal'], **label}
+        try:
+            r = simulate(p['q0'], (p['goal_p'], p['goal_q']), *args[:6], reach=args[6])
+            r.update(row)
+            row = r
+        except Exception as exc:     # a run that fails is reported, not hidden
+            row.update(error=f'{type(exc).__name__}: {exc}', goal_p=p['goal_p'],
+                       goal_q=p['goal_q'], q_start=p['q0'])
+        rows = [row]
+    return [SC.annotate(r) for r in rows]
 
 
-def run_sweep(n_starts=50, seed=0, t_s_values=T_S_VALUES, conditions=None, workers=2,
-              after_s=1.0, base_range=0.5, progress=print, reach='paper'):
-    """All (problem x t_s x condition) runs; returns {'settings', 'runs', 'summary'}."""
+def make_tasks(problems, chains, conditions, t_s_values, after_s, reach, controller):
+    """Every (problem or chain) x condition x t_s task, the longest first."""
+    tasks = [{'mode': mode, 'item': item, 'condition': c, 't_s': float(ts),
+              'after_s': after_s, 'reach': None if controller.startswith('tsid') else reach,
+              'controller': controller}
+             for mode, items in (('chained', chains), ('independent', problems))
+             for ts in t_s_values for c in conditions for item in items]
+    return sorted(tasks, key=lambda t: -task_sim_seconds(t))
+
+
+def task_sim_seconds(task):
+    """Simulated seconds of one task (a chain: all its reaches)."""
+    n = len(task['item']['goals']) if task['mode'] == 'chained' else 1
+    return n * (task['t_s'] + task['after_s'])
+
+
+def calibrate(controller='stc', reach=DEFAULT_REACH, t_s=1.0):
+    """Measured wall seconds per simulated second of one reach (goal plan included)."""
+    p = make_problems(1, seed=12345)[0]
+    w0 = time.perf_counter()
+    simulate(p['q0'], (p['goal_p'], p['goal_q']), controller, 'paper', t_s, 1.0, False, 0.0,
+             reach=reach or 'paper')
+    return (time.perf_counter() - w0) / t_s
+
+
+def estimate_wall_s(tasks, rate, workers):
+    """Wall-time estimate of ``tasks`` at ``rate`` wall s per sim s on ``workers`` cores."""
+    return sum(map(task_sim_seconds, tasks)) * rate / max(1, workers)
+
+
+def _execute(tasks, workers, progress):
+    """Rows of every task (serial, or spawned worker processes), with progress lines."""
+    wall0, rows, done = time.perf_counter(), [], 0
+    total = len(tasks)
+    every = max(1, total // 20)
+
+    def tell():
+        if progress and (done % every == 0 or done == total):
+            progress(f'  sweep: {done}/{total} tasks ({len(rows)} runs), '
+                     f'{time.perf_counter() - wall0:.0f} s')
+    if workers <= 1:
+        for task in tasks:
+            rows += _run_task(task)
+            done += 1
+            tell()
+        return rows
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context('spawn')) as ex:
+        for fut in as_completed([ex.submit(_run_task, t) for t in tasks]):
+            rows += fut.result()
+            done += 1
+            tell()
+    return rows
+
+
+def _row_key(r):
+    return (r['mode'], r['condition'], r['t_s'], r.get('problem', -1), r.get('chain', -1),
+            r.get('link', -1))
+
+
+def run_sweep(n_starts=100, seed=0, t_s_values=T_S_VALUES, conditions=None, workers=2,
+              after_s=1.0, base_range=0.5, progress=print, reach=DEFAULT_REACH, chains=0,
+              chain_length=10, controller='stc', estimate=True):
+    """All (problem or chain) x t_s x condition runs of ``controller``; returns {'settings',
+    'problems', 'chains', 'runs' (one row per reach), 'summary' (independent),
+    'chained_summary'}."""
     conditions = list(conditions or DEFAULT_CONDITIONS)
     problems = make_problems(n_starts, seed, base_range)
-    tasks = [(p, c, float(ts), after_s, reach) for ts in sorted(t_s_values, reverse=True)
-             for c in conditions for p in problems]           # longest first
+    chain_list = make_chains(chains, chain_length, seed, base_range, sample_configuration)
+    tasks = make_tasks(problems, chain_list, conditions, t_s_values, after_s, reach, controller)
+    sim_s = sum(map(task_sim_seconds, tasks))
+    rate = calibrate(controller, reach) if estimate and tasks else None
+    est = estimate_wall_s(tasks, rate, workers) if rate else None
+    if progress and est is not None:
+        progress(f'  sweep ({controller}): {len(tasks)} tasks, {sim_s:.0f} simulated s, '
+                 f'measured {rate:.2f} wall s per sim s: estimated {est / 60:.1f} min on '
+                 f'{workers} worker(s)')
     wall0 = time.perf_counter()
-    runs = []
-    if workers <= 1:
-        for i, task in enumerate(tasks):
-            runs.append(_run_task(task))
-            if progress and (i + 1) % 50 == 0:
-                progress(f'  sweep: {i + 1}/{len(tasks)} runs, {time.perf_counter() - wall0:.0f} s')
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context('spawn')) as ex:
-            for i, r in enumerate(ex.map(_run_task, tasks, chunksize=4)):
-                runs.append(r)
-                if progress and (i + 1) % 50 == 0:
-                    progress(f'  sweep: {i + 1}/{len(tasks)} runs, '
-                             f'{time.perf_counter() - wall0:.0f} s')
+    runs = sorted(_execute(tasks, workers, progress), key=_row_key)
     wall = time.perf_counter() - wall0
     settings = {'n_starts': n_starts, 'seed': seed, 't_s_values': list(map(float, t_s_values)),
                 'conditions': {c: CONDITIONS[c] for c in conditions}, 'after_s': after_s,
-                'base_range_m': base_range, 'workers': workers, 'reach': reach, 'dt_s': PERIOD_S,
-                'torque_limit_nm': TORQUE_LIMIT_NM, 'runs': len(tasks), 'wall_s': wall,
-                'in_process': 'World + PredefinedTimeController stepped directly, no ROS'}
-    return {'settings': settings, 'problems': problems, 'runs': runs,
-            'summary': summarise(runs, conditions, t_s_values)}
+                'base_range_m': base_range, 'workers': workers, 'reach': reach,
+                'controller': controller, 'chains': chains, 'chain_length': chain_length,
+                'dt_s': PERIOD_S, 'torque_limit_nm': TORQUE_LIMIT_NM, 'runs': len(runs),
+                'tasks': len(tasks), 'simulated_s': sim_s, 'wall_s': wall,
+                'estimated_wall_s': est, 'calibrated_wall_per_sim_s': rate,
+                'in_process': 'World + controller stepped directly, no ROS'}
+    return {'settings': settings, 'problems': problems, 'chains': chain_list, 'runs': runs,
+            'summary': summarise(runs, conditions, t_s_values, 'independent'),
+            'chained_summary': (summarise(runs, conditions, t_s_values, 'chained')
+                                if chains else {})}
 
 
+# ------------------------------------------------------------------ the summary
 def _failure_reasons(failed):
-    """Counts of what was going on at t_f in the runs that did not converge (not exclusive;
-    'none_of_these' = none of the four)."""
-    out = {'runs': len(failed), 'pose_level_damped_at_tf': 0, 'joint_limit_active_at_tf': 0,
-           'torque_clamped': 0, 'hard_limit_crossed': 0, 'none_of_these': 0}
-    for r in failed:
-        flags = (r.get('damped_at_tf', False), r.get('limit_active_at_tf', False),
-                 r['clamped_time_s'] > 0, r['hard_limit_crossed'])
-        for key, flag in zip(('pose_level_damped_at_tf', 'joint_limit_active_at_tf',
-                              'torque_clamped', 'hard_limit_crossed'), flags):
-            out[key] += bool(flag)
-        out['none_of_these'] += not any(flags)
-    return out
+    """Cause counts of failed rows (sweep_causes.count_causes: primary adds up, flags not)."""
+    return SC.count_causes(failed)
 
 
-def summarise(runs, conditions, t_s_values):
-    """Per condition and t_s: distributions and convergence fractions."""
+def _fraction(rows, pred):
+    return sum(bool(pred(r)) for r in rows) / len(rows) if rows else math.nan
+
+
+def _cell(rs, condition, t_s):
+    """One condition x t_s cell: distributions, fractions, goal-time verdicts, causes."""
+    good = [r for r in rs if 'error' not in r]
+    frac = (lambda key: _fraction(good, lambda r: r[key]))     # noqa: E731
+    ok = _fraction(rs, SC.run_ok)                              # error rows count as failures
+    target = SC.target_fraction(condition)
+    applies = t_s >= SC.TARGET_MIN_T_S
+    dist = {k: _percentiles([r[k] for r in good]) for k in
+            ('e_p_tf_m', 'e_Q_tf', 'peak_torque_nm', 'peak_commanded_torque_nm',
+             'peak_arm_joint_speed_rad_s', 'wall_s')}
+    dist['wall_s_per_run'] = dist.pop('wall_s')
+    return {
+        'runs': len(rs), 'failed_runs': len(rs) - len(good), **dist,
+        'ok_fraction': ok, 'target': target, 'target_applies': applies,
+        'target_met': (bool(ok >= target) if applies and rs else None),
+        'converged_tf_fraction': frac('converged_tf'),
+        'converged_after_fraction': frac('converged_after'),
+        'clamped_fraction': _fraction(good, lambda r: r['clamped_time_s'] > 0
+                                      or r.get('torque_at_limit_time_s', 0) > 0),
+        'hard_limit_crossed_fraction': frac('hard_limit_crossed'),
+        'rejected_commands_fraction': _fraction(good, lambda r: r['rejected_commands'] > 0),
+        'over_speed_limit_fraction': frac('over_speed'),
+        'diverged_runs': sum(r['peak_arm_joint_speed_rad_s'] > DIVERGED_SPEED for r in good),
+        'goal_time': SC.goal_time_split(rs),
+        'not_converged_tf': SC.count_causes([r for r in rs if not SC.run_ok(r)]),
+    }
+
+
+def summarise(runs, conditions, t_s_values, mode='independent'):
+    """Per condition and t_s (one mode: 'independent' | 'chained'): sweep._cell."""
     out = {}
     for c in conditions:
         out[c] = {}
         for ts in t_s_values:
-            rs = [r for r in runs if r.get('condition') == c and r.get('t_s') == float(ts)]
-            good = [r for r in rs if 'error' not in r]
-            n = len(good)
-            frac = (lambda key: sum(bool(r[key]) for r in good) / n if n else math.nan)
-            out[c][f'{float(ts):g}'] = {
-                'runs': len(rs), 'failed_runs': len(rs) - n,
-                'e_p_tf_m': _percentiles([r['e_p_tf_m'] for r in good]),
-                'e_Q_tf': _percentiles([r['e_Q_tf'] for r in good]),
-                'peak_torque_nm': _percentiles([r['peak_torque_nm'] for r in good]),
-                'peak_commanded_torque_nm': _percentiles(
-                    [r['peak_commanded_torque_nm'] for r in good]),
-                'peak_arm_joint_speed_rad_s': _percentiles(
-                    [r['peak_arm_joint_speed_rad_s'] for r in good]),
-                'converged_tf_fraction': frac('converged_tf'),
-                'converged_after_fraction': frac('converged_after'),
-                'clamped_fraction': (sum(r['clamped_time_s'] > 0 for r in good) / n
-                                     if n else math.nan),
-                'hard_limit_crossed_fraction': frac('hard_limit_crossed'),
-                'rejected_commands_fraction': (sum(r['rejected_commands'] > 0 for r in good) / n
-                                               if n else math.nan),
-                'over_speed_limit_fraction': (sum(r['peak_arm_joint_speed_rad_s'] > math.pi / 2
-                                                  for r in good) / n if n else math.nan),
-                'diverged_runs': sum(r['peak_arm_joint_speed_rad_s'] > DIVERGED_SPEED
-                                     for r in good),
-                'not_converged_tf': _failure_reasons([r for r in good if not r['converged_tf']]),
-                'wall_s_per_run': _percentiles([r['wall_s'] for r in good]),
-            }
+            rs = [r for r in runs if r.get('condition') == c and r.get('t_s') == float(ts)
+                  and r.get('mode', 'independent') == mode]
+            out[c][f'{float(ts):g}'] = _cell(rs, CONDITIONS[c], float(ts))
     return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog='python -m ptc_controller.tools.sweep', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--starts', type=int, default=50)
+    ap.add_argument('--starts', type=int, default=100, help='independent reaches (default 100)')
+    ap.add_argument('--chains', type=int, default=0, help='chains of reaches (default 0)')
+    ap.add_argument('--chain-length', type=int, default=10, help='goals per chain (default 10)')
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--t-s', type=float, nargs='+', default=list(T_S_VALUES))
     ap.add_argument('--conditions', nargs='+', choices=list(CONDITIONS), default=None)
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--after', type=float, default=1.0, help='seconds run after t_f')
     ap.add_argument('--out', type=Path, default=None, help='write the result as JSON')
-    ap.add_argument('--reach', choices=['paper', 'goal_aware'], default='paper',
-                    help="the controller's reach (core/controller.py; default: the paper's)")
+    ap.add_argument('--reach', choices=REACH_MODES, default=DEFAULT_REACH,
+                    help=f"the controller's reach (core/controller.py; default {DEFAULT_REACH})")
+    ap.add_argument('--controller', choices=CONTROLLERS, default='stc',
+                    help=f'stc (default), pd, or the TSID peer ({PEER_CONTROLLER})')
     a = ap.parse_args(argv)
     res = run_sweep(a.starts, a.seed, a.t_s, a.conditions, a.workers, a.after,
-                    reach=a.reach)
-    print(json.dumps(res['summary'], indent=1, default=float))
+                    reach=a.reach, chains=a.chains, chain_length=a.chain_length,
+                    controller=a.controller)
+    print(json.dumps({'summary': res['summary'], 'chained_summary': res['chained_summary']},
+                     indent=1, default=float))
     if a.out:
         a.out.write_text(json.dumps(res, indent=1, default=float))
     return 0
