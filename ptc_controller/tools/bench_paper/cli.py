@@ -11,6 +11,8 @@ from ptc_controller.core.robot import TORQUE_LIMIT_NM
 from ptc_controller.tools import sweep as S
 from ptc_controller.tools.bench_paper.figures import peer_figure, sweep_figure
 from ptc_controller.tools.bench_paper.format import clean
+from ptc_controller.tools.bench_paper.sweeps import run_sweeps
+from ptc_controller.tools.bench_paper.worst import worst_figures
 from ptc_controller.tools.bench_paper.report import write_report
 from ptc_controller.tools.bench_paper.runs import (COMMAND, RUNS, T_S, case3_sag, gains_check,
                                                   peer_runs, run_ros)
@@ -24,7 +26,18 @@ def parse_args(argv):
     ap.add_argument('--out', type=Path, required=True, help='output directory')
     ap.add_argument('--runs', nargs='*', default=list(RUNS), choices=list(RUNS),
                     help='Section 5 runs through ROS (default all five)')
-    ap.add_argument('--starts', type=int, default=50, help='sweep: random problems (default 50)')
+    ap.add_argument('--starts', type=int, default=100,
+                    help='sweep: independent random reaches (default 100)')
+    ap.add_argument('--chains', type=int, default=10,
+                    help='sweep: chains of reaches, each goal from the previous end state '
+                         '(default 10; 0: none)')
+    ap.add_argument('--chain-length', type=int, default=10, help='sweep: goals per chain '
+                    '(default 10)')
+    ap.add_argument('--reach', choices=S.REACH_MODES, default=S.DEFAULT_REACH,
+                    help=f"sweep: the controller's reach (default {S.DEFAULT_REACH})")
+    ap.add_argument('--peer-controller', choices=[c for c in S.CONTROLLERS if c != 'stc'],
+                    default=S.PEER_CONTROLLER,
+                    help=f'sweep: the peer run on the same problems (default {S.PEER_CONTROLLER})')
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--t-s', type=float, nargs='+', default=None,
                     help='sweep t_s values (default 1 2 4 8)')
@@ -35,7 +48,8 @@ def parse_args(argv):
                     help='sweep: seconds simulated after t_f (default 1)')
     ap.add_argument('--workers', type=int, default=2, help='sweep worker processes (default 2)')
     ap.add_argument('--no-sweep', action='store_true')
-    ap.add_argument('--no-peer', action='store_true')
+    ap.add_argument('--no-peer', action='store_true',
+                    help='skip the TSID peer (its Table 1 runs and its sweep)')
     ap.add_argument('--no-gains-check', action='store_true')
     ap.add_argument('--report-only', action='store_true',
                     help='re-write report.md and headline.md from DIR/results.json (no runs)')
@@ -51,15 +65,13 @@ def run_parts(a, out, results, timed):
         results['case3_sag'] = timed('sag', case3_sag)
     figures = {}
     if not a.no_sweep:
-        print(f'[sweep] {a.starts} problems x t_s x conditions, {a.workers} worker(s) ...')
-        sw = timed('sweep', S.run_sweep, a.starts, a.seed, a.t_s or S.T_S_VALUES,
-                   a.conditions, a.workers, a.sweep_after)
-        results['sweep'] = sw
-        p = sweep_figure(sw, out)
-        if p:
-            figures['sweep'] = p.name
-        (out / 'sweep_runs.json').write_text(json.dumps(clean(sw), indent=1))
-        print(f'[sweep] {sw["settings"]["runs"]} runs in {sw["settings"]["wall_s"]:.0f} s')
+        parts, full = timed('sweeps', run_sweeps, a, out)
+        results.update(parts)
+        if 'sweep' in full:
+            p = sweep_figure(full['sweep'], out)
+            if p:
+                figures['sweep'] = p.name
+            results['worst'] = timed('worst_figures', worst_figures, full['sweep']['runs'], out)
     if not a.no_peer:
         results['peer_tsid'] = timed('peer', peer_runs)
         p = timed('peer_figure', peer_figure, out)
@@ -100,10 +112,6 @@ def main(argv=None):
         't_s': T_S, 'targets': {'position_m': POSITION_BOUND_M, 'orientation': ORIENTATION_BOUND,
                                 'torque_nm': TORQUE_LIMIT_NM},
     }
-    if 'sweep' in results:   # results.json keeps the summary; the runs are in sweep_runs.json
-        sw = results['sweep']
-        results['sweep'] = {'settings': sw['settings'], 'summary': sw['summary'],
-                            'runs_file': 'sweep_runs.json'}
     results = clean(results)
     (out / 'results.json').write_text(json.dumps(results, indent=1))
     report = write_report(results, out)

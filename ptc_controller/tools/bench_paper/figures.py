@@ -7,9 +7,12 @@ from ptc_controller.tools import sweep
 from ptc_controller.tools.bench_paper.runs import AFTER_S, T_S, peer_label
 from ptc_controller.tools.metrics import ORIENTATION_BOUND, POSITION_BOUND_M
 
+MODE_COLORS = (('independent', 'tab:blue'), ('chained', 'tab:orange'))
+
 
 def sweep_figure(sweep_result, out_dir):
-    """sweep_errors.png: |e_p(t_f)|, |e_Q(t_f)| and peak commanded torque per run, by t_s."""
+    """sweep_errors.png: |e_p(t_f)|, |e_Q(t_f)| and peak commanded torque per run, by t_s
+    (independent reaches left of each tick, chained right)."""
     try:  # deferred: matplotlib, optional
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -28,9 +31,14 @@ def sweep_figure(sweep_result, out_dir):
         for j, (key, label, bound) in enumerate(keys):
             ax = fig.add_subplot(len(conds), 3, 3 * i + j + 1)
             for k, ts in enumerate(t_s_values):
-                y = np.array([r[key] for r in runs if r['condition'] == cond and r['t_s'] == ts])
-                y = np.maximum(y, 1e-9)
-                ax.scatter(k + rng.uniform(-0.15, 0.15, y.size), y, s=8, alpha=0.6)
+                for m, (mode, color) in enumerate(MODE_COLORS):
+                    y = np.array([r[key] for r in runs if r['condition'] == cond
+                                  and r['t_s'] == ts and r.get('mode', 'independent') == mode])
+                    y = np.maximum(y, 1e-9)
+                    ax.scatter(k - 0.2 + 0.4 * m + rng.uniform(-0.12, 0.12, y.size), y, s=6,
+                               alpha=0.5, color=color, label=mode if k == 0 else None)
+            if i == 0 and j == 0:
+                ax.legend(fontsize=7, loc='upper right')
             ax.axhline(bound, color='k', ls='--', lw=0.8)
             ax.set_yscale('log')
             ax.set_xticks(range(len(t_s_values)))

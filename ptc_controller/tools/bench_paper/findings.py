@@ -4,6 +4,7 @@ import numpy as np
 from ptc_controller.core.robot import ARM_JOINT_NAMES
 from ptc_controller.tools import sweep as sweep_mod
 from ptc_controller.tools.bench_paper.format import fnum, hold_text, mm, pct, yes
+from ptc_controller.tools.bench_paper.sweep_report import CAUSE_TEXT, cells
 
 
 def findings(results):
@@ -91,40 +92,7 @@ def findings(results):
                       f'{fnum(m["e_p_max_after_m"], ".3g", " m")}, arm joints up to '
                       f'{fnum(max(m.get("hard_limit_crossing_rad") or [0]), ".3g", " rad")} '
                       f'beyond their limits.'))
-    sw = results.get('sweep')
-    if sw and 'summary' in sw:
-        s = sw['summary']
-        parts = []
-        for cond, per in s.items():
-            fr = ', '.join(f't_s = {ts} s: {pct(v["converged_tf_fraction"])}'
-                           for ts, v in per.items())
-            parts.append(f'{cond}: {fr}')
-        reasons = {}
-        for per in s.values():
-            for v in per.values():
-                for k, c in v['not_converged_tf'].items():
-                    reasons[k] = reasons.get(k, 0) + c
-        diverged = sum(v.get('diverged_runs', 0) for per in s.values() for v in per.values())
-        rejected = [f'{cond} t_s = {ts} s: {pct(v["rejected_commands_fraction"])}'
-                    for cond, per in s.items() for ts, v in per.items()
-                    if v.get('rejected_commands_fraction')]
-        out.append(
-            f'**Sweep** ({sw["settings"]["n_starts"]} random reaches x t_s x condition, '
-            f'in-process): fraction converged at t_f, {"; ".join(parts)}. Of the '
-            f'{reasons.get("runs", 0)} runs that did not converge, at t_f the pose level was '
-            f'damped (near-singular) in {reasons.get("pose_level_damped_at_tf", 0)}, a joint '
-            f'limit row was active in {reasons.get("joint_limit_active_at_tf", 0)}, the torque '
-            f'was clamped at some point in {reasons.get("torque_clamped", 0)}, a hard limit was '
-            f'crossed in {reasons.get("hard_limit_crossed", 0)}, none of these in '
-            f'{reasons.get("none_of_these", 0)}. Predefined-time convergence "regardless of the '
-            f'initial state" holds only where the hierarchy can realise the TBG path: joint '
-            f'limits (priority 1) and singularities block it; short t_s saturate the torque; the '
-            f'derived gains cover case 3\'s measured bounds, not those of other reaches (their '
-            f'perturbations differ), and under the 0.8 model the joint-limit PD sags through '
-            f'the hard limits more often the longer the run. Runs in which the controller '
-            f'commanded more than 10x an actuator limit (rejected by the simulator, which then '
-            f'keeps the last valid command): {", ".join(rejected) or "none"}; runs that diverged '
-            f'(arm faster than {sweep_mod.DIVERGED_SPEED:g} rad/s): {diverged}.')
+    out += sweep_findings(results)
     peer = results.get('peer_tsid')
     if peer and peer.get('runs'):
         def pick(case, label_start):
@@ -183,4 +151,39 @@ def findings(results):
             out.append(f'With the 0.8 model and the force (case 3) TSID (no robust term) ends at '
                        f'{mm(t3["e_p_tf_m"])} / {fnum(t3["e_Q_tf"])}, hard limit crossed: '
                        f'{yes(t3["hard_limit_crossed"])}.')
+    return out
+
+
+def sweep_findings(results):
+    """The random reaches in sentences: success against the targets per mode and condition,
+    the most frequent primary causes, the TSID peer's success (sweep_report's tables)."""
+    sw, peer = results.get('sweep'), results.get('sweep_peer')
+    if not sw or 'summary' not in sw:
+        return []
+    out = []
+    theirs = {(m, c, t): v for m, c, t, v in cells(peer)} if peer and 'summary' in peer else {}
+    by = {}
+    for mode, cond, ts, v in cells(sw):
+        by.setdefault((mode, cond), []).append((ts, v))
+    for (mode, cond), per in by.items():
+        fr = ', '.join(f't_s = {ts} s: {pct(v["ok_fraction"])}'
+                       + (f' (TSID {pct(theirs[(mode, cond, ts)]["ok_fraction"])})'
+                          if (mode, cond, ts) in theirs else '') for ts, v in per)
+        missed = [ts for ts, v in per if v.get('target_met') is False]
+        primary = {}
+        for _, v in per:
+            for k, n in v['not_converged_tf']['primary'].items():
+                primary[k] = primary.get(k, 0) + n
+        top = sorted(((n, k) for k, n in primary.items() if n), reverse=True)[:3]
+        target = pct(per[0][1]['target'])
+        out.append(
+            f'**Random reaches, {mode}, {cond}** (reach `{sw["settings"]["reach"]}`): converged '
+            f'at t_f without crossing, {fr}; target {target} for t_s >= 2 s '
+            + ('met in every cell' if not missed else f'NOT met at t_s = {", ".join(missed)} s')
+            + '. Most frequent first causes of the failures: '
+            + (', '.join(f'{CAUSE_TEXT[k]} {n}' for n, k in top) or 'none') + '.')
+    diverged = sum(v.get('diverged_runs', 0) for _, _, _, v in cells(sw))
+    if diverged:
+        out.append(f'Runs that diverged (arm faster than {sweep_mod.DIVERGED_SPEED:g} rad/s): '
+                   f'{diverged}.')
     return out

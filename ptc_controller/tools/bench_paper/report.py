@@ -7,6 +7,7 @@ from ptc_controller.tools.bench_paper.findings import findings
 from ptc_controller.tools.bench_paper.format import (crossing_text, fnum, hold_text, joints_text,
                                                     mm, pct, yes)
 from ptc_controller.tools.bench_paper.runs import RUNS
+from ptc_controller.tools.bench_paper.sweep_report import cells, headline_tables, sweep_section
 from ptc_controller.tools.metrics import SPEED_LIMIT_RAD_S
 
 
@@ -43,29 +44,28 @@ def headline_table(results):
 
 
 def sweep_table(sweep_result):
-    s = sweep_result['summary']
-    lines = ['| condition | t_s | runs | converged at t_f | stays converged | e_p(t_f) median / p95 / '
+    """Distributions per mode x condition x t_s (errors, torques, speeds)."""
+    lines = ['| mode | condition | t_s | runs | converged at t_f | stays converged | e_p(t_f) median / p95 / '
              'max | e_Q(t_f) median / p95 / max | peak applied torque median / p95 / max | '
              'peak commanded p95 / max | runs clamped | commands rejected | hard limit crossed | '
              'peak arm speed median / max (runs over pi/2) |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
-    for cond, per in s.items():
-        for ts, v in per.items():
-            ep, eq, pt, pc = v['e_p_tf_m'], v['e_Q_tf'], v['peak_torque_nm'], \
-                v['peak_commanded_torque_nm']
-            lines.append(
-                f'| {cond} | {ts} s | {v["runs"] - v["failed_runs"]}'
-                + (f' ({v["failed_runs"]} failed)' if v['failed_runs'] else '')
-                + f' | {pct(v["converged_tf_fraction"])} | {pct(v["converged_after_fraction"])} '
-                f'| {mm(ep["median"])} / {mm(ep["p95"])} / {mm(ep["max"])} '
-                f'| {fnum(eq["median"])} / {fnum(eq["p95"])} / {fnum(eq["max"])} '
-                f'| {fnum(pt["median"], ".1f")} / {fnum(pt["p95"], ".1f")} / '
-                f'{fnum(pt["max"], ".1f")} Nm | {fnum(pc["p95"], ".1f")} / {fnum(pc["max"], ".3g")} Nm '
-                f'| {pct(v["clamped_fraction"])} | {pct(v["rejected_commands_fraction"])} '
-                f'| {pct(v["hard_limit_crossed_fraction"])} '
-                f'| {fnum(v["peak_arm_joint_speed_rad_s"]["median"], ".2f")} / '
-                f'{fnum(v["peak_arm_joint_speed_rad_s"]["max"], ".3g")} rad/s '
-                f'({pct(v["over_speed_limit_fraction"])}) |')
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for mode, cond, ts, v in cells(sweep_result):
+        ep, eq, pt, pc = v['e_p_tf_m'], v['e_Q_tf'], v['peak_torque_nm'], \
+            v['peak_commanded_torque_nm']
+        lines.append(
+            f'| {mode} | {cond} | {ts} s | {v["runs"] - v["failed_runs"]}'
+            + (f' ({v["failed_runs"]} failed)' if v['failed_runs'] else '')
+            + f' | {pct(v["converged_tf_fraction"])} | {pct(v["converged_after_fraction"])} '
+            f'| {mm(ep["median"])} / {mm(ep["p95"])} / {mm(ep["max"])} '
+            f'| {fnum(eq["median"])} / {fnum(eq["p95"])} / {fnum(eq["max"])} '
+            f'| {fnum(pt["median"], ".1f")} / {fnum(pt["p95"], ".1f")} / '
+            f'{fnum(pt["max"], ".1f")} Nm | {fnum(pc["p95"], ".1f")} / {fnum(pc["max"], ".3g")} Nm '
+            f'| {pct(v["clamped_fraction"])} | {pct(v["rejected_commands_fraction"])} '
+            f'| {pct(v["hard_limit_crossed_fraction"])} '
+            f'| {fnum(v["peak_arm_joint_speed_rad_s"]["median"], ".2f")} / '
+            f'{fnum(v["peak_arm_joint_speed_rad_s"]["max"], ".3g")} rad/s '
+            f'({pct(v["over_speed_limit_fraction"])}) |')
     return '\n'.join(lines)
 
 
@@ -216,15 +216,9 @@ def write_report(results, out_dir):
     headline = ['<!-- written by ptc bench paper (ptc_controller/tools/bench_paper) -->', src, '',
                 head]
     sw = results.get('sweep')
-    if sw and 'summary' in sw:
-        headline += ['', f'Sweep ({sw["settings"]["n_starts"]} seeded random reaches, in-process, '
-                     'no ROS): fraction converged at t_f (1 mm / 1e-3)', '',
-                     '| condition | ' + ' | '.join(f't_s = {ts:g} s' for ts in
-                                                  sw['settings']['t_s_values']) + ' |',
-                     '|---|' + '---|' * len(sw['settings']['t_s_values'])]
-        for cond, per in sw['summary'].items():
-            headline.append(f'| {cond} | ' + ' | '.join(pct(v['converged_tf_fraction'])
-                                                        for v in per.values()) + ' |')
+    sweep_lines = headline_tables(results)
+    if sweep_lines:
+        headline += [''] + sweep_lines
     (out_dir / 'headline.md').write_text('\n'.join(headline) + '\n')
 
     lines = [f'# ptc bench paper — Section 5 of Arechavaleta et al., measured', '', src, '',
@@ -264,33 +258,10 @@ def write_report(results, out_dir):
     if results.get('gains'):
         lines += gains_section(results['gains'])
     if sw and 'summary' in sw:
-        st = sw['settings']
-        lines += ['## Sweep (past the paper)', '',
-                  f'{st["n_starts"]} seeded (seed {st["seed"]}) random start configurations and '
-                  f'goals: arm joints uniform inside their limits outside the 10 % buffers, base '
-                  f'x, y in +-{st["base_range_m"]:g} m, yaw in +-pi; goal = forward kinematics of '
-                  f'another such configuration (reachable). Each at t_s in '
-                  f'{{{", ".join(f"{t:g}" for t in st["t_s_values"])}}} s, run to t_f + '
-                  f'{st["after_s"]:g} s, under: '
-                  + '; '.join(f'`{c}` = {v["text"]}' for c, v in st['conditions'].items())
-                  + f'. **In-process** ({st["in_process"]}), {st["workers"]} worker process(es), '
-                  f'{st["runs"]} runs in {st["wall_s"]:.0f} s. The controller class runs without '
-                  f'the node\'s safety layer: a command beyond 10x an actuator limit is rejected '
-                  f'by the World (the sim node\'s rule) and the previous command is kept.', '',
-                  sweep_table(sw), '',
-                  'Not converged at t_f, what was going on (not exclusive):', '',
-                  '| condition | t_s | not converged | pose level damped at t_f | limit row '
-                  'active at t_f | torque clamped | hard limit crossed | none of these |',
-                  '|---|---|---|---|---|---|---|---|']
-        for cond, per in sw['summary'].items():
-            for ts, v in per.items():
-                f = v['not_converged_tf']
-                lines.append(f'| {cond} | {ts} s | {f["runs"]} | {f["pose_level_damped_at_tf"]} | '
-                             f'{f["joint_limit_active_at_tf"]} | {f["torque_clamped"]} | '
-                             f'{f["hard_limit_crossed"]} | {f["none_of_these"]} |')
+        lines += sweep_section(results)
+        lines += ['### Distributions', '', sweep_table(sw), '']
         if results.get('figures', {}).get('sweep'):
-            lines += ['', f'![sweep]({results["figures"]["sweep"]})']
-        lines.append('')
+            lines += [f'![sweep]({results["figures"]["sweep"]})', '']
     peer = results.get('peer_tsid')
     if peer and peer.get('runs'):
         lines += ['## The TSID peer', '',

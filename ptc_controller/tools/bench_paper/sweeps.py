@@ -1,0 +1,93 @@
+"""``ptc bench paper``'s random reaches: the sweep of ours and of the TSID peer on the same
+problems and conditions (independent and chained), the wall-time estimate, the worst reaches.
+
+Each sweep's rows go to DIR/sweep_runs.json (ours) and DIR/sweep_peer_runs.json (TSID), one
+row per reach (sweep.py); results.json keeps the settings and summaries.
+"""
+import json
+import math
+import time
+
+from ptc_controller.tools import sweep as S
+from ptc_controller.tools.bench_paper.format import clean
+
+MODES = ('independent', 'chained')
+RUNS_FILES = {'sweep': 'sweep_runs.json', 'sweep_peer': 'sweep_peer_runs.json'}
+
+
+def sweep_kwargs(a, controller):
+    """run_sweep's arguments from the bench's options."""
+    return dict(n_starts=a.starts, seed=a.seed, t_s_values=a.t_s or S.T_S_VALUES,
+                conditions=a.conditions, workers=a.workers, after_s=a.sweep_after,
+                reach=a.reach, chains=a.chains, chain_length=a.chain_length,
+                controller=controller)
+
+
+def estimate(a, progress=print):
+    """Print and return the estimated wall time of the sweeps (measured rate per sim s)."""
+    kw = sweep_kwargs(a, 'stc')
+    conds = list(kw['conditions'] or S.DEFAULT_CONDITIONS)
+    tasks = S.make_tasks(S.make_problems(kw['n_starts']),
+                         S.make_chains(kw['chains'], kw['chain_length'],
+                                       sampler=S.sample_configuration),
+                         conds, kw['t_s_values'], kw['after_s'], a.reach, 'stc')
+    out = {'simulated_s': sum(map(S.task_sim_seconds, tasks)), 'workers': a.workers}
+    out['ours_wall_per_sim_s'] = S.calibrate('stc', a.reach)
+    out['ours_s'] = S.estimate_wall_s(tasks, out['ours_wall_per_sim_s'], a.workers)
+    out['peer_s'] = 0.0
+    if not a.no_peer:
+        try:
+            out['peer_wall_per_sim_s'] = S.calibrate(a.peer_controller, None)
+            out['peer_s'] = S.estimate_wall_s(tasks, out['peer_wall_per_sim_s'], a.workers)
+        except ImportError as exc:     # tsid not installed (make tsid)
+            out['peer_error'] = str(exc)
+    progress(f'[sweep] estimate: {len(tasks)} tasks x controller, {out["simulated_s"]:.0f} '
+             f'simulated s each; ours {out["ours_s"] / 60:.1f} min, TSID '
+             f'{out["peer_s"] / 60:.1f} min on {a.workers} worker(s) (measured '
+             f'{out["ours_wall_per_sim_s"]:.2f} / {out.get("peer_wall_per_sim_s", math.nan):.2f} '
+             f'wall s per sim s)')
+    return out
+
+
+def run_sweeps(a, out_dir, progress=print):
+    """{'sweep': ours, 'sweep_peer': TSID (or its error)}, each {'settings', 'summary',
+    'chained_summary', 'runs_file'}; the rows are written to RUNS_FILES."""
+    results = {'sweep_estimate': estimate(a, progress)}
+    which = [('sweep', 'stc')] + ([] if a.no_peer else [('sweep_peer', a.peer_controller)])
+    full = {}
+    for key, ctl in which:
+        progress(f'[{key}] {ctl}: {a.starts} problems + {a.chains} chains x {a.chain_length} '
+                 f'goals x t_s x conditions, {a.workers} worker(s) ...')
+        w0 = time.perf_counter()
+        try:
+            sw = S.run_sweep(**sweep_kwargs(a, ctl), progress=progress, estimate=False)
+        except ImportError as exc:     # tsid not installed (make tsid)
+            results[key] = {'error': str(exc)}
+            progress(f'[{key}] skipped: {exc}')
+            continue
+        (out_dir / RUNS_FILES[key]).write_text(json.dumps(clean(sw), indent=1))
+        full[key] = sw
+        results[key] = {'settings': sw['settings'], 'summary': sw['summary'],
+                        'chained_summary': sw['chained_summary'], 'runs_file': RUNS_FILES[key]}
+        progress(f'[{key}] {sw["settings"]["runs"]} runs in {time.perf_counter() - w0:.0f} s')
+    return results, full
+
+
+def severity(row):
+    """How far a row ended from the goal at t_f, in units of the bounds (inf: no figures)."""
+    if 'error' in row:
+        return -math.inf            # nothing to plot
+    v = max(row['e_p_tf_m'] / 1e-3, row['e_Q_tf'] / 1e-3)
+    return v if math.isfinite(v) else math.inf
+
+
+def worst_rows(runs):
+    """{condition: {mode: the row with the largest error at t_f}} (rows with figures)."""
+    out = {}
+    for r in runs:
+        if 'error' in r:
+            continue
+        cur = out.setdefault(r['condition'], {}).get(r['mode'])
+        if cur is None or severity(r) > severity(cur):
+            out[r['condition']][r['mode']] = r
+    return out
