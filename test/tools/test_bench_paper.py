@@ -118,14 +118,23 @@ def test_sweep_machinery_on_two_short_runs():
 
 def test_main_in_process_parts_write_results(tmp_path):
     rc = B.main(['--out', str(tmp_path), '--runs', '--no-gains-check', '--no-peer',
-                 '--starts', '1', '--t-s', '0.5', '--sweep-after', '0.1', '--workers', '1',
-                 '--conditions', 'nominal'])
+                 '--starts', '1', '--chains', '1', '--chain-length', '2', '--t-s', '0.5',
+                 '--sweep-after', '0.1', '--workers', '1', '--conditions', 'nominal'])
     assert rc == 0
     results = json.loads((tmp_path / 'results.json').read_text())
     assert results['cases'] == {} and results['sweep']['summary']['nominal']['0.5']['runs'] == 1
+    assert results['sweep']['chained_summary']['nominal']['0.5']['runs'] == 2
     assert results['sweep']['settings']['in_process'].endswith('no ROS')
+    assert results['sweep']['settings']['reach'] == 'goal_aware'
+    assert results['sweep_estimate']['ours_s'] > 0 and 'sweep_peer' not in results
     assert (tmp_path / 'report.md').is_file() and (tmp_path / 'headline.md').is_file()
-    assert json.loads((tmp_path / 'sweep_runs.json').read_text())['runs'][0]['t_s'] == 0.5
+    runs = json.loads((tmp_path / 'sweep_runs.json').read_text())['runs']
+    assert runs[0]['t_s'] == 0.5 and len(runs) == 3
+    for mode in ('independent', 'chained'):
+        w = results['worst']['nominal'][mode]
+        assert w['rerun_agrees'] and (tmp_path / w['figure']).is_file()
+    assert '![worst nominal chained](worst_nominal_chained.png)' in (
+        tmp_path / 'report.md').read_text()
 
 
 def test_simulate_case1_matches_the_paper_claim():

@@ -77,7 +77,10 @@ def severity(row):
     """How far a row ended from the goal at t_f, in units of the bounds (inf: no figures)."""
     if 'error' in row:
         return -math.inf            # nothing to plot
-    v = max(row['e_p_tf_m'] / 1e-3, row['e_Q_tf'] / 1e-3)
+    e_p, e_q = row['e_p_tf_m'], row['e_Q_tf']      # None: non-finite, after clean()
+    if e_p is None or e_q is None:
+        return math.inf
+    v = max(e_p / 1e-3, e_q / 1e-3)
     return v if math.isfinite(v) else math.inf
 
 

@@ -7,11 +7,13 @@ the 10 % buffers shaded; the arm joint speeds with +-pi/2 rad/s; the 9 actuator 
 (applied) with +-20 N m. Matplotlib's Agg canvas directly, as tools/figures.py does.
 """
 import math
+import textwrap
 
 import numpy as np
 
 from ptc_controller.core.robot import ACTUATOR_NAMES, ARM, ARM_JOINT_NAMES, TORQUE_LIMIT_NM
 from ptc_controller.tools import sweep_sim
+from ptc_controller.tools.bench_paper.format import fnum, mm
 from ptc_controller.tools.bench_paper.sweeps import worst_rows
 from ptc_controller.tools.metrics import ORIENTATION_BOUND, POSITION_BOUND_M, SPEED_LIMIT_RAD_S
 
@@ -97,14 +99,15 @@ def reach_figure(row, tr, path):
     gs = fig.add_gridspec(4, 10, height_ratios=(1, 1, 1, 1))
     where = (f'problem {row["problem"]}' if row['mode'] == 'independent'
              else f'chain {row["chain"]}, goal {row["link"]}')
+    causes = ', '.join(row['causes']) or '-'
     fig.suptitle(f'worst reach at t_f: {row["condition"]}, {row["mode"]} ({where}), t_s = '
-                 f'{row["t_s"]:g} s; |e_p(t_f)| = {1e3 * row["e_p_tf_m"]:.3g} mm, '
-                 f'|e_Q(t_f)| = {row["e_Q_tf"]:.3g}; causes: {", ".join(row["causes"]) or "-"}',
-                 fontsize=10)
+                 f'{row["t_s"]:g} s, reach {row.get("reach") or row["controller"]}; '
+                 f'|e_p(t_f)| = {mm(row["e_p_tf_m"])}, |e_Q(t_f)| = '
+                 f'{fnum(row["e_Q_tf"])}\ncauses: {textwrap.shorten(causes, 160)}', fontsize=10)
     _errors(fig, gs, tr, row['t_s'])
     _joints(fig, gs, tr, row['t_s'], sweep_sim.true_model())
     _speeds_torques(fig, gs, tr, row['t_s'])
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
     fig.savefig(path, dpi=80)
     return path
 
@@ -117,12 +120,13 @@ def worst_figures(runs, out_dir, progress=print):
         for mode, row in per.items():
             r = sweep_sim.rerun(row, trace=True)
             path = reach_figure(row, r['trace'], out_dir / f'worst_{cond}_{mode}.png')
-            same = (math.isclose(r['e_p_tf_m'], row['e_p_tf_m'], rel_tol=1e-6, abs_tol=1e-9)
-                    if math.isfinite(row['e_p_tf_m']) else not math.isfinite(r['e_p_tf_m']))
+            was = row['e_p_tf_m']
+            same = (math.isclose(r['e_p_tf_m'], was, rel_tol=1e-6, abs_tol=1e-9)
+                    if was is not None and math.isfinite(was) else not math.isfinite(r['e_p_tf_m']))
             out.setdefault(cond, {})[mode] = {
                 'row': {k: row.get(k) for k in SUMMARY_KEYS},
                 'figure': path.name if path else None,
                 'rerun_e_p_tf_m': r['e_p_tf_m'], 'rerun_agrees': bool(same)}
-            progress(f'[worst] {cond} {mode}: |e_p(t_f)| {row["e_p_tf_m"]:.3g} m (rerun '
-                     f'{r["e_p_tf_m"]:.3g} m) -> {out[cond][mode]["figure"]}')
+            progress(f'[worst] {cond} {mode}: |e_p(t_f)| {mm(was)} (rerun '
+                     f'{mm(r["e_p_tf_m"])}) -> {out[cond][mode]["figure"]}')
     return out
