@@ -32,13 +32,15 @@ def ok_text(v):
 
 
 def goal_time_text(v):
-    """'12 (3 of them converged); 95 % of the feasible' from the goal-time verdicts."""
+    """'12 (3 ok); 95 % of the feasible ok' from the goal-time verdicts."""
     g = v.get('goal_time') or {}
     if not g.get('planned'):
         return 'no plan'
     txt = f'{g["infeasible"]} ({g["infeasible_ok"]} ok)'
     if g.get('rejected'):
         txt += f', {g["rejected"]} rejected'
+    if g.get('ok_fraction_feasible') is None:
+        return txt + '; none feasible'
     return txt + f'; {pct(g["ok_fraction_feasible"])} of the feasible ok'
 
 
