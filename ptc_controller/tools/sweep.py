@@ -46,7 +46,7 @@ from ptc_controller.tools.sweep_sim import (make_controller, plan_figures,  # no
 T_S_VALUES = (1.0, 2.0, 4.0, 8.0)
 # condition -> model scale, disturbance on, gain set (of the stc controller), description;
 # a condition is one line here (its target: sweep_causes.target_fraction, or a 'target' key)
-DEFAULT_CONDITIONS = ('nominal', 'uncertain_derived')
+DEFAULT_CONDITIONS = ('nominal', 'uncertain_reaches')
 CONDITIONS = {
     'nominal': dict(model_scale=1.0, disturbance=False, gains='paper',
                     text='perfect model, no disturbance, paper gains'),
@@ -54,6 +54,10 @@ CONDITIONS = {
                             text='0.8 model + 2 sin(t) N force, paper gains'),
     'uncertain_derived': dict(model_scale=0.8, disturbance=True, gains='derived',
                               text='0.8 model + 2 sin(t) N force, derived gains'),
+    # issue 13 item 5: gains derived over 12 seeded reaches (seed 1000, not the sweep's 0):
+    # `ptc gains --from-reaches 12 --base derived --name reaches`, config/gains_reaches.yaml
+    'uncertain_reaches': dict(model_scale=0.8, disturbance=True, gains='reaches',
+                              text='0.8 model + 2 sin(t) N force, gains derived over reaches'),
 }
 REACH_MODES = ('paper', 'goal_aware')
 DEFAULT_REACH = 'goal_aware'

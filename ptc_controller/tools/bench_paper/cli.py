@@ -42,8 +42,8 @@ def parse_args(argv):
     ap.add_argument('--t-s', type=float, nargs='+', default=None,
                     help='sweep t_s values (default 1 2 4 8)')
     ap.add_argument('--conditions', nargs='+', default=None,
-                    help='sweep conditions (default: nominal uncertain_derived; also '
-                         'uncertain_paper)')
+                    help='sweep conditions (default: nominal uncertain_reaches; also '
+                         'uncertain_derived, uncertain_paper)')
     ap.add_argument('--sweep-after', type=float, default=1.0,
                     help='sweep: seconds simulated after t_f (default 1)')
     ap.add_argument('--workers', type=int, default=2, help='sweep worker processes (default 2)')
