@@ -59,7 +59,7 @@ REACH_MODES = ('paper', 'goal_aware')
 DEFAULT_REACH = 'goal_aware'
 CONTROLLERS = ('stc', 'pd', 'tsid-minjerk', 'tsid-constant')
 PEER_CONTROLLER = 'tsid-minjerk'
-DIVERGED_SPEED = 1e3   # rad/s: a run whose arm got faster than this is counted as diverged
+DIVERGED_SPEED = SC.DIVERGED_SPEED   # rad/s: a run whose arm got faster is counted as diverged
 
 
 def _percentiles(x):
@@ -255,6 +255,7 @@ def _cell(rs, condition, t_s):
         'rejected_commands_fraction': _fraction(good, lambda r: r['rejected_commands'] > 0),
         'over_speed_limit_fraction': frac('over_speed'),
         'diverged_runs': sum(r['peak_arm_joint_speed_rad_s'] > DIVERGED_SPEED for r in good),
+        'started_diverged_runs': sum('start_diverged' in SC.causes(r) for r in good),
         'goal_time': SC.goal_time_split(rs),
         'not_converged_tf': SC.count_causes([r for r in rs if not SC.run_ok(r)]),
     }

@@ -8,6 +8,10 @@ exclusive) and one **primary** cause, the first of ``CAUSES`` in that order that
 of failures add up to the number of failures (``count_causes``):
 
 - ``run_error``: no figures (the row's ``error``);
+- ``start_diverged``: the reach started from a diverged state (an arm joint faster than
+  ``DIVERGED_SPEED``: a chained reach after a reach that ran away);
+- ``start_beyond_limit``: the reach started with an arm joint beyond its hard limit (a chained
+  reach after a reach that crossed one);
 - ``rejected_at_goal_time``: the goal plan's IK found no configuration (``goal_plan.accepted``
   false, verdict 'unreachable');
 - ``infeasible_at_goal_time``: the goal plan predicted the path beyond the speed or torque
@@ -24,13 +28,20 @@ of failures add up to the number of failures (``count_causes``):
 Targets (issue 13): a fraction of successes of at least ``target_fraction`` per condition for
 t_s >= ``TARGET_MIN_T_S`` (t_s = 1 s is reported beside its goal-time feasibility verdicts).
 """
-CAUSES = ('run_error', 'rejected_at_goal_time', 'infeasible_at_goal_time', 'commands_rejected',
+import numpy as np
+
+from ptc_controller.core.robot import ARM
+from ptc_controller.tools.sweep_sim import true_model
+
+CAUSES = ('run_error', 'start_diverged', 'start_beyond_limit', 'rejected_at_goal_time',
+          'infeasible_at_goal_time', 'commands_rejected',
           'hard_limit_crossed', 'pose_level_damped_at_tf', 'limit_row_active_at_tf',
           'torque_clamped', 'over_speed', 'qp_failed')
 NONE = 'none_of_these'
 TARGET_NOMINAL = 0.95      # perfect model, no disturbance
 TARGET_UNCERTAIN = 0.90    # model error and/or disturbance
 TARGET_MIN_T_S = 2.0
+DIVERGED_SPEED = 1e3       # rad/s: an arm faster than this has run away
 
 
 def target_fraction(condition):
@@ -61,7 +72,10 @@ def causes(row):
         return ['run_error']
     rejected, infeasible = plan_flags(row)
     torque = row.get('clamped_time_s', 0) > 0 or row.get('torque_at_limit_time_s', 0) > 0
-    flags = {'rejected_at_goal_time': rejected, 'infeasible_at_goal_time': infeasible,
+    start_speed = max((abs(v) for v in (row.get('qd_start') or [0.0] * 8)[3:]), default=0.0)
+    flags = {'start_diverged': not start_speed <= DIVERGED_SPEED,
+             'start_beyond_limit': start_beyond_limit(row),
+             'rejected_at_goal_time': rejected, 'infeasible_at_goal_time': infeasible,
              'commands_rejected': row.get('rejected_commands', 0) > 0,
              'hard_limit_crossed': bool(row['hard_limit_crossed']),
              'pose_level_damped_at_tf': bool(row.get('damped_at_tf', False)),
@@ -69,6 +83,21 @@ def causes(row):
              'torque_clamped': bool(torque), 'over_speed': bool(row.get('over_speed', False)),
              'qp_failed': row.get('qp_failures', 0) > 0}
     return [c for c in CAUSES if flags.get(c)]
+
+
+def start_beyond_limit(row):
+    """An arm joint beyond its hard limit at the row's start (False without a start)."""
+    q = row.get('q_start')
+    if not q:
+        return False
+    model = true_model()
+    arm = np.asarray(q, float)[ARM]
+    return bool(np.any(arm < model.lower[ARM]) or np.any(arm > model.upper[ARM]))
+
+
+def fresh_start(row):
+    """Neither diverged nor beyond a hard limit at the start (not inherited in a chain)."""
+    return not {'start_diverged', 'start_beyond_limit'} & set(causes(row))
 
 
 def primary_cause(row):

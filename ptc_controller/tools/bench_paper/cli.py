@@ -11,7 +11,7 @@ from ptc_controller.core.robot import TORQUE_LIMIT_NM
 from ptc_controller.tools import sweep as S
 from ptc_controller.tools.bench_paper.figures import peer_figure, sweep_figure
 from ptc_controller.tools.bench_paper.format import clean
-from ptc_controller.tools.bench_paper.sweeps import run_sweeps
+from ptc_controller.tools.bench_paper.sweeps import from_rows, run_sweeps
 from ptc_controller.tools.bench_paper.worst import worst_figures
 from ptc_controller.tools.bench_paper.report import write_report
 from ptc_controller.tools.bench_paper.runs import (COMMAND, RUNS, T_S, case3_sag, gains_check,
@@ -53,6 +53,9 @@ def parse_args(argv):
     ap.add_argument('--no-gains-check', action='store_true')
     ap.add_argument('--report-only', action='store_true',
                     help='re-write report.md and headline.md from DIR/results.json (no runs)')
+    ap.add_argument('--from-rows', action='store_true',
+                    help="re-derive the sweeps' verdicts, causes, summaries and worst-reach "
+                         'figures from DIR/sweep_runs.json, sweep_peer_runs.json, then the report')
     return ap.parse_args(argv)
 
 
@@ -80,11 +83,29 @@ def run_parts(a, out, results, timed):
     return figures
 
 
+def rederive(results, out):
+    """--from-rows: the stored sweep rows through this code's verdicts and summaries, the
+    sweep figure and the worst reaches (run again from their rows); results.json updated."""
+    full = from_rows(out, results)
+    if 'sweep' in full:
+        p = sweep_figure(full['sweep'], out)
+        if p:
+            results.setdefault('figures', {})['sweep'] = p.name
+        results['worst'] = worst_figures(full['sweep']['runs'], out)
+    results['meta']['rederived_from_rows'] = {'git_revision': git_revision(),
+                                              'git_dirty': git_dirty()}
+    results = clean(results)
+    (out / 'results.json').write_text(json.dumps(results, indent=1))
+
+
 def main(argv=None):
     a = parse_args(sys.argv[1:] if argv is None else argv)
     out = a.out
-    if a.report_only:
-        report = write_report(json.loads((out / 'results.json').read_text()), out)
+    if a.report_only or a.from_rows:
+        results = json.loads((out / 'results.json').read_text())
+        if a.from_rows:
+            rederive(results, out)
+        report = write_report(results, out)
         print(f'ptc bench paper: re-wrote {report} and {out / "headline.md"} from '
               f'{out / "results.json"}')
         return 0

@@ -209,7 +209,7 @@ def write_report(results, out_dir):
     """DIR/report.md and DIR/headline.md from results (a dict as in results.json)."""
     out_dir = Path(out_dir)
     meta = results['meta']
-    head = headline_table(results)
+    head = headline_table(results) if results['cases'] else '(no Section 5 run in this run)'
     dirty = ' + local changes' if meta.get('git_dirty') else ''
     src = (f'From `{meta["command"]}` (git {meta["git_revision"]}{dirty}, {meta["date"]}); '
            f'every number below is in `results.json` of that run.')

@@ -4,7 +4,8 @@ from ptc_controller.tools import sweep_causes as SC
 from ptc_controller.tools.bench_paper.format import fnum, pct
 
 MODES = (('independent', 'summary'), ('chained', 'chained_summary'))
-CAUSE_TEXT = {'run_error': 'run error', 'rejected_at_goal_time': 'rejected at goal time',
+CAUSE_TEXT = {'run_error': 'run error', 'start_diverged': 'started diverged',
+              'start_beyond_limit': 'started beyond a limit', 'rejected_at_goal_time': 'rejected at goal time',
               'infeasible_at_goal_time': 'infeasible at goal time',
               'commands_rejected': 'command > 10x limit', 'hard_limit_crossed': 'hard limit crossed',
               'pose_level_damped_at_tf': 'pose level damped at t_f',

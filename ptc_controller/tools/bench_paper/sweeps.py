@@ -9,6 +9,7 @@ import math
 import time
 
 from ptc_controller.tools import sweep as S
+from ptc_controller.tools import sweep_causes as SC
 from ptc_controller.tools.bench_paper.format import clean
 
 MODES = ('independent', 'chained')
@@ -85,12 +86,37 @@ def severity(row):
 
 
 def worst_rows(runs):
-    """{condition: {mode: the row with the largest error at t_f}} (rows with figures)."""
+    """{condition: {mode: the row with the largest error at t_f}} (rows with figures; a reach
+    that started diverged or beyond a hard limit, after a failure in its chain, only if all
+    did)."""
     out = {}
+    fresh = SC.fresh_start
     for r in runs:
         if 'error' in r:
             continue
         cur = out.setdefault(r['condition'], {}).get(r['mode'])
-        if cur is None or severity(r) > severity(cur):
+        if cur is None or (fresh(r), severity(r)) > (fresh(cur), severity(cur)):
             out[r['condition']][r['mode']] = r
     return out
+
+
+def from_rows(out_dir, results, progress=print):
+    """Re-derive the verdicts, causes and summaries of DIR's stored sweep rows (RUNS_FILES)
+    with this code, in place: rows and results' summaries (``--from-rows``; no reach is run
+    again except the worst reaches for their figures). Returns {key: full sweep result}."""
+    full = {}
+    for key, name in RUNS_FILES.items():
+        path = out_dir / name
+        if key not in results or not path.is_file():
+            continue
+        sw = json.loads(path.read_text())
+        st = sw['settings']
+        runs = [SC.annotate(r) for r in sw['runs']]
+        conds, t_s = list(st['conditions']), st['t_s_values']
+        sw['summary'] = S.summarise(runs, conds, t_s, 'independent')
+        sw['chained_summary'] = S.summarise(runs, conds, t_s, 'chained') if st['chains'] else {}
+        path.write_text(json.dumps(clean(sw), indent=1))
+        results[key].update(summary=sw['summary'], chained_summary=sw['chained_summary'])
+        full[key] = sw
+        progress(f'[{key}] re-summarised {len(runs)} rows of {name}')
+    return full

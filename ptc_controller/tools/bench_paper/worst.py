@@ -47,10 +47,14 @@ def _joints(fig, gs, tr, t_s, model):
         ax.axhline(hi[j], color='k', lw=0.8)
         ax.plot(tr['t'], tr['q'][:, ARM][:, j], lw=1.0)
         ax.axvline(t_s, color='tab:red', ls='-.', lw=1.0)
-        pad = 0.15 * (hi[j] - lo[j])
+        span = hi[j] - lo[j]
         q = tr['q'][:, ARM][:, j]
-        ax.set_ylim(min(lo[j] - pad, np.nanmin(q)), max(hi[j] + pad, np.nanmax(q)))
-        ax.set_title(ARM_JOINT_NAMES[j], fontsize=8)
+        top, bottom = lo[j] - span, hi[j] + span        # keep the limits readable
+        ax.set_ylim(max(top, min(lo[j] - 0.15 * span, np.nanmin(q))),
+                    min(bottom, max(hi[j] + 0.15 * span, np.nanmax(q))))
+        out = np.nanmax(q) > bottom or np.nanmin(q) < top
+        ax.set_title(ARM_JOINT_NAMES[j] + (f' (reaches {np.nanmin(q):.3g} .. {np.nanmax(q):.3g}, '
+                                           'clipped)' if out else ''), fontsize=7)
         ax.tick_params(labelsize=7)
         if j == 0:
             ax.set_ylabel('q [rad] (limits, buffers)')
