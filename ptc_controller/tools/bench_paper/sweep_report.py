@@ -153,7 +153,8 @@ def _settings_text(st, est):
            f'{{{", ".join(f"{t:g}" for t in st["t_s_values"])}}} s, run to t_f + '
            f'{st["after_s"]:g} s, reach `{st["reach"]}`, under: {conds}. **In-process** '
            f'({st["in_process"]}), {st["workers"]} worker process(es): our sweep {st["runs"]} '
-           f'runs in {st["wall_s"]:.0f} s (estimated {fnum((st.get("estimated_wall_s") or 0) / 60, ".1f")} '
+           f'runs in {st["wall_s"]:.0f} s (estimated '
+           f'{fnum(((est or {}).get("ours_s") or st.get("estimated_wall_s") or 0) / 60, ".1f")} '
            f'min before it ran)')
     if est:
         txt += (f'; {est["simulated_s"]:.0f} simulated s per controller, measured '
