@@ -4,7 +4,8 @@ from ptc_controller.tools import sweep_causes as SC
 from ptc_controller.tools.bench_paper.format import fnum, pct
 
 MODES = (('independent', 'summary'), ('chained', 'chained_summary'))
-CAUSE_TEXT = {'run_error': 'run error', 'rejected_at_goal_time': 'rejected at goal time',
+CAUSE_TEXT = {'run_error': 'run error', 'start_diverged': 'started diverged',
+              'start_beyond_limit': 'started beyond a limit', 'rejected_at_goal_time': 'rejected at goal time',
               'infeasible_at_goal_time': 'infeasible at goal time',
               'commands_rejected': 'command > 10x limit', 'hard_limit_crossed': 'hard limit crossed',
               'pose_level_damped_at_tf': 'pose level damped at t_f',
@@ -152,7 +153,8 @@ def _settings_text(st, est):
            f'{{{", ".join(f"{t:g}" for t in st["t_s_values"])}}} s, run to t_f + '
            f'{st["after_s"]:g} s, reach `{st["reach"]}`, under: {conds}. **In-process** '
            f'({st["in_process"]}), {st["workers"]} worker process(es): our sweep {st["runs"]} '
-           f'runs in {st["wall_s"]:.0f} s (estimated {fnum((st.get("estimated_wall_s") or 0) / 60, ".1f")} '
+           f'runs in {st["wall_s"]:.0f} s (estimated '
+           f'{fnum(((est or {}).get("ours_s") or st.get("estimated_wall_s") or 0) / 60, ".1f")} '
            f'min before it ran)')
     if est:
         txt += (f'; {est["simulated_s"]:.0f} simulated s per controller, measured '
