@@ -45,7 +45,7 @@ derivation:
       at t = 0, t_s = 4 s, 6 s recorded), model scale 0.8, disturbance PaperDisturbance(2.0, (1,1,1)),
       base gains derived'
     measurement: 'as for a single run, per reach; the bounds of a round are the maxima over the reaches
-      (M_set_by_reach: the reach that set each M)'
+      that converged in it (bounds_from_reaches; M_all_reaches: over every reach)'
     iterations:
     - iteration: 0
       k1:

@@ -64,12 +64,20 @@ def _from_run(args, base):
                        f'ff_k); moving average of {args.smooth} sample(s) (1 = none), then '
                        'finite difference for psi\'; max over the regular periods (pose level not '
                        f'damped, |u - a| <= {G.DEFICIT_TOL:g}, no torque clamped)',
+    }
+    return _result(res, last, source)
+
+
+def _result(res, last, source):
+    """(L, M, k1, k2, b_min, source with the fixed point's verdicts, covered)."""
+    source.update({
         'iterations': res['history'],
         'bounds_covered': res['covered'],
+        'stopped': res.get('stopped'),
         'b_identified_min': round(res['b_identified_min'], 4),
         'covered_with_identified_b_no_margin': res['covered_with_identified_b'],
         'achieved_margin_final': list(last.get('achieved_margin') or []),
-    }
+    })
     return res['L'], res['M'], res['k1'], res['k2'], res['b_min'], source, res['covered']
 
 
@@ -86,7 +94,7 @@ def _from_reaches(args, base):
     print(f'ptc gains: bounds of {len(problems)} reaches covered by the gains in the runs made '
           f'with them (margin {args.margin}): {res["covered"]} after '
           f'{len(res["history"]) - 1} derivation(s); {last["converged_tf"]}/{len(problems)} '
-          f'converged at t_f in the last round')
+          f'converged at t_f with the gains kept')
     source = {
         'reaches': f'{len(problems)} seeded random reaches (tools/sweep.make_problems, seed '
                    f'{args.seed}: start and goal configurations with the arm outside its '
@@ -96,15 +104,10 @@ def _from_reaches(args, base):
                    f'{"none" if args.no_disturbance else "PaperDisturbance(2.0, (1,1,1))"}, '
                    f'base gains {args.base}',
         'measurement': 'as for a single run, per reach; the bounds of a round are the maxima '
-                       'over the reaches (M_set_by_reach: the reach that set each M)',
-        'iterations': res['history'],
-        'bounds_covered': res['covered'],
-        'stopped': res['stopped'],
-        'b_identified_min': round(res['b_identified_min'], 4),
-        'covered_with_identified_b_no_margin': res['covered_with_identified_b'],
-        'achieved_margin_final': list(last.get('achieved_margin') or []),
+                       'over the reaches that converged in it (bounds_from_reaches; '
+                       'M_all_reaches: over every reach)',
     }
-    return res['L'], res['M'], res['k1'], res['k2'], res['b_min'], source, res['covered']
+    return _result(res, last, source)
 
 
 def parse_args(argv):
