@@ -19,7 +19,9 @@ from ptc_msgs_py.conversions import fill_pose
 
 DT = 0.002
 LIMIT = 20.0
-CONTROLLER = [PTC, 'controller', '--gains', 'paper', '--model-scale', '1.0']
+# the paper's reach: the scenario README "Faults" states its margin for (the goal-aware
+# default moves the arm differently: 0.639 rad measured at the same kill time)
+CONTROLLER = [PTC, 'controller', '--gains', 'paper', '--model-scale', '1.0', '--reach', 'paper']
 MARGIN_AFTER_KILL_RAD = 0.65   # README "Faults": >= 0.65 rad margin, case 2 killed at 2 s
 
 

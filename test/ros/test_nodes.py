@@ -65,13 +65,14 @@ def case1_demo(tmp_path_factory):
 
 def test_default_demo_runs_the_readme_settings(default_demo):
     from ptc_msgs_py.bag import read_metadata
-    assert ('ptc demo: case 3, stc controller, gains derived, model scale 0.8, disturbance on, '
-            'lockstep') in default_demo['stdout']
+    assert ('ptc demo: case 3, stc controller, reach goal_aware, gains derived, model scale '
+            '0.8, disturbance on, lockstep') in default_demo['stdout']
     meta = read_metadata(default_demo['out'])['ptc']
     assert {k: meta[k] for k in ('case', 'controller', 'gains', 'model_scale', 'disturbance',
-                                 'mode')} == dict(case='3', controller='stc', gains='derived',
-                                                  model_scale='0.8', disturbance='True',
-                                                  mode='lockstep')
+                                 'mode', 'reach')} == dict(case='3', controller='stc',
+                                                           gains='derived', model_scale='0.8',
+                                                           disturbance='True', mode='lockstep',
+                                                           reach='goal_aware')
     j = default_demo['judged']
     # the goal sent is Table 1's, recorded once; the reach starts at t = 0 (hold until goal)
     (pose,) = j['goals_recorded']
