@@ -12,7 +12,11 @@ matches after the answer was sent still gets it). One status in ``status[0]``:
 - ``values`` (KeyValue, decimal text): ``outcome`` (accepted | rejected), ``goal_stamp``
   (``SEC.NANOSEC`` of the goal's header, nanoseconds zero-padded to 9 digits),
   ``goal_frame``, ``goal`` (``x y z qw qx qy qz`` as received, repr floats), ``t_i`` and
-  ``t_f`` [s] (accepted only).
+  ``t_f`` [s] (accepted only); for a goal-aware plan also ``plan_*`` figures (``plan``
+  argument: the goal configuration's verdict, pose residuals [m, rad], distance of the
+  nearest arm joint to its buffer edge [rad] and to its hard limit [rad], the pose level's
+  smallest eigenvalue at q*, the predicted peak arm speed [rad/s] and torque [N m] of the
+  path, the shortest feasible t_s [s], the planning time [s]).
 """
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
@@ -38,13 +42,15 @@ def goal_key(msg):
     return stamp_text(msg.header.stamp), msg.header.frame_id, pose_text(msg)
 
 
-def build(goal_msg, t, outcome, message, level, t_f=None):
+def build(goal_msg, t, outcome, message, level, t_f=None, plan=None):
     """The DiagnosticArray answering ``goal_msg`` (a PoseStamped) at sim time ``t``."""
     stamp, frame, pose = goal_key(goal_msg)
     values = [('outcome', outcome), ('goal_stamp', stamp), ('goal_frame', frame),
               ('goal', pose)]
     if t_f is not None:
         values += [('t_i', repr(float(t))), ('t_f', repr(float(t_f)))]
+    values += [(f'plan_{k}', v if isinstance(v, str) else repr(float(v)))
+               for k, v in (plan or {}).items()]
     out = DiagnosticArray()
     sec_to_stamp(t, out.header.stamp)
     out.header.frame_id = 'world'
@@ -62,8 +68,8 @@ def parse(msg):
     out = {kv.key: kv.value for kv in status.values}
     out['message'], out['level'] = status.message, int.from_bytes(status.level, 'little') \
         if isinstance(status.level, bytes) else int(status.level)
-    for key in ('t_i', 't_f'):
-        if key in out:
+    for key in [k for k in out if k in ('t_i', 't_f') or k.startswith('plan_')]:
+        if key != 'plan_verdict':
             out[key] = float(out[key])
     return out
 
@@ -76,9 +82,9 @@ class GoalStatus:
         self.pub = node.create_publisher(DiagnosticArray, T.GOAL_STATUS.name,
                                          T.qos(T.GOAL_STATUS))
 
-    def accepted(self, goal_msg, t_i, t_f, message, warning=False):
+    def accepted(self, goal_msg, t_i, t_f, message, warning=False, plan=None):
         self.pub.publish(build(goal_msg, t_i, 'accepted', message, WARN if warning else OK,
-                               t_f=t_f))
+                               t_f=t_f, plan=plan))
 
     def rejected(self, goal_msg, t, message):
         self.pub.publish(build(goal_msg, t, 'rejected', message, ERROR))

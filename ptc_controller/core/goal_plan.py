@@ -78,6 +78,22 @@ class GoalPlan:
             text += f'; infeasible within t_s: {self.feasibility.reason}'
         return text
 
+    def figures(self, lower, upper, buffer_fraction):
+        """The plan's diagnostic figures (the node's /ptc/goal_status ``plan_*`` values):
+        verdict, IK pose residuals, the margins of q*'s arm joints (``lower``/``upper``: the
+        arm's hard limits) to their buffer edges and hard limits, the path's feasibility."""
+        qa = np.asarray(self.q_star, float)[ARM]
+        to_limit = float(np.min(np.minimum(qa - lower, upper - qa)))
+        beta = buffer_fraction * (np.asarray(upper) - np.asarray(lower))
+        to_buffer = float(np.min(np.minimum(qa - lower, upper - qa) - beta))
+        f = self.feasibility
+        return {'verdict': self.verdict, 'position_residual_m': self.ik.position_residual,
+                'rotation_residual_rad': self.ik.rotation_residual,
+                'buffer_margin_rad': to_buffer, 'limit_margin_rad': to_limit,
+                'min_eigenvalue': self.info.get('min_eigenvalue', math.nan),
+                'pred_peak_arm_speed': f.peak_arm_speed, 'pred_peak_torque': f.peak_torque,
+                'shortest_t_s': f.shortest_t_s, 'wall_s': self.wall_s}
+
 
 def _eta(quat_goal, R):
     w0, x0, y0, z0 = quat_goal

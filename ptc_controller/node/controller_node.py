@@ -42,7 +42,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from ptc_controller.node.diagnostics import Diagnostics
-from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
+from ptc_controller.core.robot import ARM, REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.controller_cli import build_controller, parse_args
 from ptc_controller.node.goal_planner import GIL_SWITCH_S, PlannerFailure, make_planner
 from ptc_msgs_py import topics as T
@@ -336,8 +336,11 @@ class ControllerNode:
             return
         t_f = self.controller.set_goal(t, position, quat, goal_configuration=plan)
         warned = not (plan.verdict == 'ok' and plan.feasible)
+        model = self.controller.model
         self.goal_status.accepted(msg, t, t_f, plan.message if warned else 'accepted',
-                                  warning=warned)
+                                  warning=warned, plan=plan.figures(
+                                      model.lower[ARM], model.upper[ARM],
+                                      self.controller.gains.buffer_fraction))
         self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
         self.pub_goal_configuration.publish(named_vector(
             JointState(), t, names=self.settings.joint_names, position=plan.q_star))
