@@ -32,8 +32,8 @@ Beyond the paper (each documented where it lives):
     cannot realise (super_twisting.py; the pose task's ``observe``); zero whenever the
     hierarchy realises u_r.
 
-Goal-aware reaches (issue 13; opt-in, ``reach='goal_aware'``; the default ``'paper'`` is the
-pipeline above unchanged). At goal time the caller supplies a goal configuration q*
+Goal-aware reaches (issue 13; ``reach='goal_aware'``, the node's default via controller.yaml;
+this class's default ``'paper'`` is the pipeline above unchanged). At goal time the caller supplies a goal configuration q*
 (``set_goal(..., goal_configuration=plan)``, plan = core/goal_plan.plan_goal(...), or the
 ``plan_goal`` method here; the IK costs tens to hundreds of ms, so it never runs inside
 ``step``: the node runs it off the control path, in-process runs call it before the first
