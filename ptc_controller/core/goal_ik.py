@@ -1,5 +1,5 @@
 """Goal configuration q* by inverse kinematics when a goal is accepted (issue 13, items 1-2;
-opt-in: the controller's ``reach='goal_aware'``, core/goal_plan.py).
+the controller's ``reach='goal_aware'``, the node's default; core/goal_plan.py).
 
 Why (beyond the paper). The paper's hierarchy (eq. 16/33) resolves the youBot's 2-D
 self-motion by the A-weighted minimum-torque inverse: it moves the light arm rather than the

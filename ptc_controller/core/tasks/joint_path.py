@@ -1,5 +1,6 @@
 """Joint-space TBG path q(t_i) -> q* and the posture task that tracks it (issue 13, item 1;
-opt-in: the controller's ``reach='goal_aware'``; the default posture is tasks/posture.py).
+the controller's ``reach='goal_aware'``, the node's default; the paper reach's posture is
+tasks/posture.py).
 
 Reference. The same TBG of eq. 2-4 that shapes the task error (Theorem 1: e^d = h1 e_1i +
 h2 e_2i) is applied to the *joint* error q - q* (q* from core/goal_ik.py):
