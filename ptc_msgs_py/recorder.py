@@ -261,7 +261,8 @@ def _make_executor(kind, context):
 
 def main(argv=None) -> int:
     ensure_ament_prefix()
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parse_args(argv)
     meta = parse_meta(args.meta)
     topic_list = resolve_topics(args.topics)
 
@@ -277,7 +278,8 @@ def main(argv=None) -> int:
     writer.add_metadata('ptc', settings)
 
     overrides = [Parameter('use_sim_time', Parameter.Type.BOOL, bool(args.sim_time))]
-    with ros_context('ptc_record', parameter_overrides=overrides) as node:
+    with ros_context('ptc_record', args=['ptc_record'] + argv,
+                     parameter_overrides=overrides) as node:
         log = node.get_logger()
         recorder = Recorder(node, writer, topic_list, depth=args.depth,
                             flush_interval=args.flush_interval)

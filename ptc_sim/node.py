@@ -26,6 +26,7 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -112,7 +113,9 @@ def parse_args(argv):
                     help='stop after this many sim seconds (default: run until signalled)')
     add_loop_arguments(ap, 'cdr = /clock, /joint_states, /ptc/applied_torque published as '
                            'pre-serialized templates (default); rclpy = message objects')
-    return SimConfig.from_args(ap.parse_args(argv))
+    # the standard ROS arguments (--ros-args ... [--]) anywhere on the line are rclpy's
+    # (launch_ros appends ``--ros-args -r __node:=NAME``): argparse sees the rest only
+    return SimConfig.from_args(ap.parse_args(remove_ros_args(['ptc sim'] + list(argv))[1:]))
 
 
 class SimNode:
@@ -382,11 +385,13 @@ def make_world(config):
 
 
 def main(argv=None) -> int:
-    config = parse_args(sys.argv[1:] if argv is None else argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    config = parse_args(argv)
     stop = StopFlag().install()
     world = make_world(config)
     rt_note = apply_scheduling(config)
-    with ros_context('ptc_sim') as node:
+    # rcl takes its own arguments (remapping, node name, namespace, log level) from the line
+    with ros_context('ptc_sim', args=['ptc_sim'] + argv) as node:
         sim = SimNode(node, world, config, fast_io=config.messages)
         executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)

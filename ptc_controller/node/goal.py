@@ -24,6 +24,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from ptc_msgs_py import goal_status
@@ -52,7 +53,8 @@ def parse_args(argv):
     ap.add_argument('--topic', default=T.GOAL.name)
     ap.add_argument('--timeout', type=float, default=10.0,
                     help='seconds to wait for a controller, and then for its answer (default 10)')
-    return ap.parse_args(argv)
+    # the standard ROS arguments (--ros-args ... [--]) are rclpy's (remapping, node name)
+    return ap.parse_args(remove_ros_args(['ptc goal'] + list(argv))[1:])
 
 
 class GoalClient:
@@ -184,8 +186,9 @@ def report(args, code, msg, answer, left):
 
 
 def main(argv=None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    with ros_context('ptc_goal') as node:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parse_args(argv)
+    with ros_context('ptc_goal', args=['ptc_goal'] + argv) as node:
         client = GoalClient(node, args.topic)
         code, key, msg = send(client, args)
         answer = left = None
