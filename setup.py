@@ -35,6 +35,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/urdf', glob('urdf/*.urdf')),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.json')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
         # ros2 run looks for executables in lib/<package>; pip ignores install_scripts,
         # so these are small /bin/sh wrappers shipped as data files.
         ('lib/' + PACKAGE, ['scripts/controller', 'scripts/sim', 'scripts/goal',
