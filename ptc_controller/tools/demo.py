@@ -38,8 +38,12 @@ def sim_time(probe):
     return None if msg is None else msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def run(sc: Scenario, progress=print):
-    """Run one scenario end to end; returns (metrics dict, list of figure paths)."""
+def run(sc: Scenario, progress=print, goals=None):
+    """Run one scenario end to end; returns (metrics dict, list of figure paths).
+
+    ``goals``: [(position, quaternion wxyz), ...] sent one after another, each once the
+    previous window has closed (default: Table 1's goal); the run ends ``duration`` after the
+    last goal's t_i, and the metrics are the last goal's (metrics.py reads the last window)."""
     sc.resolved()
     gains_t_s = sc.t_s if sc.t_s is not None else params.load_gains(sc.gains).t_s
     duration = sc.duration if sc.duration is not None else gains_t_s + AFTER_TF_S
@@ -47,11 +51,8 @@ def run(sc: Scenario, progress=print):
     stack = Stack(sc, watch=WATCH, probe_name='ptc_demo', gains_t_s=gains_t_s)
     try:
         stack.start()
-        stack.send_goal(*cases.goal())
-        t_i, t_f = launch.wait_for(lambda: window_of(stack.probe), START_TIMEOUT_S,
-                                   'the goal window', alive=stack.alive())
-        progress(f'goal accepted at t_i = {t_i:.3f} s, window ends at t_f = {t_f:.3f} s; '
-                 f'running to t = {t_i + duration:.3f} s')
+        t_i = send_goals(stack, goals or [cases.goal()], progress)
+        progress(f'running to t = {t_i + duration:.3f} s')
         watch(stack, t_i, t_i + duration, progress)
     finally:
         # sim and controller first, the recorder last so it sees everything; a second
@@ -68,6 +69,22 @@ def run(sc: Scenario, progress=print):
     figures = write_figures(sc.out)
     (sc.out.with_suffix('.json')).write_text(json.dumps(result, indent=2, default=float))
     return result, figures
+
+
+def send_goals(stack, goals, progress):
+    """Send each goal once the previous window has closed; the last goal's t_i."""
+    t_i = t_f = None
+    for k, (position, quat) in enumerate(goals):
+        if t_f is not None:
+            watch(stack, t_i, t_f, progress)          # the previous window closes first
+        previous = t_i
+        stack.send_goal(position, quat)
+        t_i, t_f = launch.wait_for(
+            lambda: (w := window_of(stack.probe)) is not None and w[0] != previous and w,
+            START_TIMEOUT_S, 'the goal window', alive=stack.alive())
+        progress(f'goal {k + 1}/{len(goals)} accepted at t_i = {t_i:.3f} s, window ends at '
+                 f't_f = {t_f:.3f} s')
+    return t_i
 
 
 class Terminated(Exception):
@@ -137,6 +154,10 @@ def parse_args(argv):
     ap.add_argument('--duration', type=float, default=None,
                     help='sim seconds after the goal (default t_s + 2)')
     ap.add_argument('--out', type=Path, default=Path('demo_out/demo.mcap'))
+    ap.add_argument('--goal', nargs=7, type=float, action='append', default=None,
+                    metavar=('X', 'Y', 'Z', 'QW', 'QX', 'QY', 'QZ'),
+                    help="a goal (frame world) instead of Table 1's; repeat it for a sequence, "
+                         'each sent when the previous window has closed')
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument('--lockstep', dest='mode', action='store_const', const='lockstep')
     mode.add_argument('--realtime', dest='mode', action='store_const', const='realtime')
@@ -156,7 +177,8 @@ def main(argv=None) -> int:
           f'scale {sc.model_scale}, disturbance {"on" if sc.disturbance else "off"}, {sc.mode}')
     install_stop_handlers()
     try:
-        result, figures = run(sc)
+        goals = [(g[:3], g[3:]) for g in a.goal] if a.goal else None
+        result, figures = run(sc, goals=goals)
     except (RuntimeError, TimeoutError) as exc:
         print(f'ptc demo: failed: {exc}', file=sys.stderr)
         return 1
