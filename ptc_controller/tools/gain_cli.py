@@ -8,6 +8,7 @@ import yaml
 
 from ptc_controller.core import gains as params
 from ptc_controller.core import paths
+from ptc_controller.core.controller import REACH_MODES
 from ptc_controller.tools import gain_derivation as G
 from ptc_controller.tools import gain_reaches
 from ptc_controller.tools.revision import git_revision
@@ -124,7 +125,7 @@ def parse_args(argv):
     ap.add_argument('--seed', type=int, default=1000,
                     help='seed of the --from-reaches problems (default 1000; the sweep of '
                          '`ptc bench paper` uses 0, so the gains are not fitted to it)')
-    ap.add_argument('--reach', choices=['paper', 'goal_aware'], default='goal_aware',
+    ap.add_argument('--reach', choices=REACH_MODES, default='goal_aware',
                     help="the controller's reach in the --from-reaches runs (default "
                          "goal_aware)")
     ap.add_argument('--margin', type=float, default=1.1, help='multiplier > 1 (default 1.1)')

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ptc_controller.core.controller import REACH_MODES
 from ptc_controller.core.robot import ARM, PERIOD_S, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix
 from ptc_controller.tools import sweep_causes as SC
@@ -59,7 +60,6 @@ CONDITIONS = {
     'uncertain_reaches': dict(model_scale=0.8, disturbance=True, gains='reaches',
                               text='0.8 model + 2 sin(t) N force, gains derived over reaches'),
 }
-REACH_MODES = ('paper', 'goal_aware')
 DEFAULT_REACH = 'goal_aware'
 CONTROLLERS = ('stc', 'pd', 'tsid-minjerk', 'tsid-constant')
 PEER_CONTROLLER = 'tsid-minjerk'
