@@ -45,14 +45,13 @@ from pathlib import Path
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
 
 from ptc_controller.core.paths import ensure_ament_prefix
 from ptc_msgs_py import definitions, topics
 from ptc_msgs_py.bag_writer import (CHUNK_SIZE, COMPRESSION, BagWriter, header_stamp_ns,
                                     qos_profiles_yaml)
 from ptc_msgs_py.dds_queues import use_deep_dds_queues
-from ptc_msgs_py.rosnode import StopFlag, ros_context
+from ptc_msgs_py.rosnode import StopFlag, non_ros_args, ros_context
 
 FLUSH_INTERVAL = 0.5         # wall seconds: the open chunk is written at least this often
 SUBSCRIPTION_DEPTH = 1000    # recorder-side history depth for volatile topics
@@ -245,7 +244,7 @@ def parse_args(argv):
     ap.add_argument('--default-dds-queues', dest='deep_queues', action='store_false',
                     help="keep Fast DDS's default shared-memory receive queue (512 messages) "
                          'instead of a 16384-message one')
-    return ap.parse_args(remove_ros_args(['ptc record'] + list(argv))[1:])
+    return ap.parse_args(non_ros_args(argv))
 
 
 def _make_executor(kind, context):

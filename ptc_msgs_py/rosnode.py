@@ -11,6 +11,7 @@ import time
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 LOG_THROTTLE = 2.0  # wall seconds between repeated warnings of one kind
 
@@ -33,6 +34,13 @@ class StopFlag:
 
     def __bool__(self):
         return self.event.is_set()
+
+
+def non_ros_args(argv):
+    """``argv`` without the standard ROS arguments (``--ros-args ... [--]``, anywhere on the
+    line: launch_ros appends ``--ros-args -r __node:=NAME``), for the node's own argparse;
+    rcl takes those from the whole line (``ros_context(args=[name] + argv)``)."""
+    return remove_ros_args(['ptc'] + list(argv))[1:]
 
 
 @contextlib.contextmanager

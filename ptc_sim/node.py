@@ -26,7 +26,6 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -41,7 +40,7 @@ from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import answered_stamp_ns, command_from_msg, named_vector, sec_to_stamp
 from ptc_msgs_py.fastpath import message_path
 from ptc_msgs_py.loop import WaitLoop, add_loop_arguments, apply_scheduling, settle_before_loop
-from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
+from ptc_msgs_py.rosnode import StopFlag, Throttle, non_ros_args, ros_context
 from ptc_msgs_py.tickstats import TickStats
 from ptc_sim.brake import HoldingBrake
 from ptc_sim.hold import HeldState
@@ -115,7 +114,7 @@ def parse_args(argv):
                            'pre-serialized templates (default); rclpy = message objects')
     # the standard ROS arguments (--ros-args ... [--]) anywhere on the line are rclpy's
     # (launch_ros appends ``--ros-args -r __node:=NAME``): argparse sees the rest only
-    return SimConfig.from_args(ap.parse_args(remove_ros_args(['ptc sim'] + list(argv))[1:]))
+    return SimConfig.from_args(ap.parse_args(non_ros_args(argv)))
 
 
 class SimNode:

@@ -24,13 +24,12 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from ptc_msgs_py import goal_status
 from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import fill_pose
-from ptc_msgs_py.rosnode import ros_context
+from ptc_msgs_py.rosnode import non_ros_args, ros_context
 
 ACCEPTED, REJECTED, USAGE, NO_CONTROLLER, NO_ANSWER = 0, 1, 2, 3, 4
 DELIVERED = 0      # to subscribers that are not ptc controllers (interface.md: 0 once got)
@@ -54,7 +53,7 @@ def parse_args(argv):
     ap.add_argument('--timeout', type=float, default=10.0,
                     help='seconds to wait for a controller, and then for its answer (default 10)')
     # the standard ROS arguments (--ros-args ... [--]) are rclpy's (remapping, node name)
-    return ap.parse_args(remove_ros_args(['ptc goal'] + list(argv))[1:])
+    return ap.parse_args(non_ros_args(argv))
 
 
 class GoalClient:
