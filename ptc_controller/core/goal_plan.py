@@ -83,9 +83,9 @@ class GoalPlan:
         verdict, IK pose residuals, the margins of q*'s arm joints (``lower``/``upper``: the
         arm's hard limits) to their buffer edges and hard limits, the path's feasibility."""
         qa = np.asarray(self.q_star, float)[ARM]
-        to_limit = float(np.min(np.minimum(qa - lower, upper - qa)))
+        margin = np.minimum(qa - lower, upper - qa)          # per arm joint, to its hard limit
         beta = buffer_fraction * (np.asarray(upper) - np.asarray(lower))
-        to_buffer = float(np.min(np.minimum(qa - lower, upper - qa) - beta))
+        to_limit, to_buffer = float(margin.min()), float((margin - beta).min())
         f = self.feasibility
         return {'verdict': self.verdict, 'position_residual_m': self.ik.position_residual,
                 'rotation_residual_rad': self.ik.rotation_residual,

@@ -52,7 +52,7 @@ def _from_run(args, base):
                           model_scale=args.model_scale, disturbance=not args.no_disturbance,
                           smooth=args.smooth, max_iterations=args.iterations,
                           k1=_vec(args.k1, 'k1'))
-    last = res['history'][-1]
+    last = res['kept']
     print(f'ptc gains: bounds covered by the gains in the run made with them (margin '
           f'{args.margin}): {res["covered"]} after {len(res["history"]) - 1} derivation(s)')
     source = {
@@ -91,7 +91,7 @@ def _from_reaches(args, base):
                                 disturbance=not args.no_disturbance, smooth=args.smooth,
                                 max_iterations=args.iterations, k1=_vec(args.k1, 'k1'),
                                 reach=args.reach)
-    last = res['history'][-2 if res['stopped'] else -1]   # the round of the kept gains
+    last = res['kept']
     print(f'ptc gains: bounds of {len(problems)} reaches covered by the gains in the runs made '
           f'with them (margin {args.margin}): {res["covered"]} after '
           f'{len(res["history"]) - 1} derivation(s); {last["converged_tf"]}/{len(problems)} '

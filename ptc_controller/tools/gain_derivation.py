@@ -352,7 +352,8 @@ def fixed_point(measure, base, margin, b_min, max_iterations, k1, progress, no_g
     gains that buy nothing only chatter more; measured over 12 reaches: 11 converged from round
     1 on while k2 kept growing, to divergence in round 8).
     Returns a dict: L, M (the bounds the final gains were derived from), k1, k2, b_min,
-    covered (bool), history (one entry per round), gains, stopped (why, or None).
+    covered (bool), history (one entry per round), gains, stopped (why, or None), kept (the
+    entry of the round that ran with the returned gains).
     """
     gains, history = base, []
     L = np.zeros(6)
@@ -388,15 +389,15 @@ def fixed_point(measure, base, margin, b_min, max_iterations, k1, progress, no_g
         L, M = np.maximum(L, meas['L']), np.maximum(M, meas['M'])
         k1_d, k2_d = derive(L, M, margin, base.t_s, k1_min=min(base.k1), k1=k1, b_min=b_min)
         gains = params.with_gains(base, k1=tuple(k1_d), k2=tuple(k2_d))
-    out = _identified_check(history[:-1] if stopped else history, k1_d, k2_d, base, b_min, L,
-                            M, covered, gains)
-    out.update(history=history, stopped=stopped)
+    kept = history[-2] if stopped else history[-1]     # the round run with the gains
+    out = _identified_check(kept, k1_d, k2_d, base, b_min, L, M, covered, gains)
+    out.update(history=history, stopped=stopped, kept=kept)
     return out
 
 
-def _identified_check(history, k1_d, k2_d, base, b_min, L, M, covered, gains):
-    """Second check: the condition also holds for the smallest *identified* b (no margin)."""
-    final = history[-1]
+def _identified_check(final, k1_d, k2_d, base, b_min, L, M, covered, gains):
+    """Second check: the condition also holds for the smallest *identified* b (no margin),
+    in ``final``, the entry of the round run with the gains."""
     b_id = min([b for b, r2 in zip(final['b_identified'], final['b_fit_r2'])
                 if b is not None and r2 is not None and r2 >= 0.9] or [b_min])
     covered_id = bool(k1_d is not None and np.all(satisfies(
@@ -404,4 +405,4 @@ def _identified_check(history, k1_d, k2_d, base, b_min, L, M, covered, gains):
         min(b_id, 1.0))))
     return {'L': L, 'M': M, 'k1': k1_d, 'k2': k2_d, 'b_min': b_min, 'covered': covered,
             'b_identified_min': float(b_id), 'covered_with_identified_b': covered_id,
-            'history': history, 'gains': gains}
+            'gains': gains}
