@@ -1,4 +1,4 @@
-"""``ptc bench perf`` section 5 (issue 13): the real-time loop while goals are planned back to back.
+"""``ptc bench perf`` section 6 (issue 13): the real-time loop while goals are planned back to back.
 
 ``ptc sim --realtime`` + ``ptc controller --reach goal_aware`` (no recorder, default scheduling,
 both with ``--stats``) on an isolated localhost domain, case 1; a new goal every

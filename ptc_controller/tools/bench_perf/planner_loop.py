@@ -1,9 +1,9 @@
-"""``ptc bench perf`` section 5, in process: a 500 Hz control loop while its goals are planned.
+"""``ptc bench perf`` section 6, in process: a 500 Hz control loop while its goals are planned.
 
 No ROS and no simulator, so what is left is the planner's own effect on the control thread: one
 thread sleeps to each 2 ms deadline, then ``planner.take()`` (starting a finished plan's window)
 and ``controller.step`` at the case's start state, with a new goal submitted every
-``goal_period`` s (section 5's goals). Variants as in planner.py: ``process`` / ``thread`` =
+``goal_period`` s (section 6's goals). Variants as in planner.py: ``process`` / ``thread`` =
 node/goal_planner.make_planner (the thread with the node's GIL switch interval), ``none`` = the
 paper reach (``set_goal`` at once, nothing planned). Per tick: the wake-up lateness (deadline
 -> the thread runs Python again: with the thread planner this includes taking the GIL back),

@@ -256,7 +256,7 @@ def write_report(res, path, baseline=None):
 
 
 def planner_table(pl):
-    """report.md's section 5: the real-time loop while goals are planned (issue 13)."""
+    """report.md's section 6: the real-time loop while goals are planned (issue 13)."""
     if not pl:
         return []
     first = next(iter(pl.values()))
@@ -273,13 +273,12 @@ def planner_table(pl):
         p = v['plans']
         lines.append(
             f"| {name} ({' '.join(v['options'])}) | {v['states']} | "
-            f"{_fmt(_pct(v['answered_before_next_fraction']), 2)} % | {_fmt(lat['p50'], 2)} / "
-            f"{_fmt(lat['p99'], 2)} / {_fmt(lat['max'], 2)} | {_fmt(cb['p99'], 2)} / "
-            f"{_fmt(cb['max'], 2)} | {_fmt(st['p99'])} / {_fmt(st['max'])} | "
+            f"{_fmt(_pct(v['answered_before_next_fraction']), 2)} % | {_spread(lat, 2)} | "
+            f"{_spread(cb, 2, P99_MAX)} | {_spread(st, keys=P99_MAX)} | "
             f"{_fmt(v['inter_arrival_ms']['max'], 2)} | {v['missed_ticks']} | "
             f"{v['goals_sent']} / {p['windows_started']} / {_fmt(v['plans']['superseded'])} | "
-            f"{_fmt(p['latency_ms']['p50'])} / {_fmt(p['latency_ms']['max'])} | "
-            f"{_fmt(p['plan_wall_ms']['p50'])} / {_fmt(p['plan_wall_ms']['max'])} | "
+            f"{_spread(p['latency_ms'], keys=P50_MAX)} | "
+            f"{_spread(p['plan_wall_ms'], keys=P50_MAX)} | "
             f"{json.dumps({k: _round(c) for k, c in v['cpu_percent'].items()})} |")
     for name, v in pl.items():
         rounds = '; '.join(
@@ -295,7 +294,7 @@ def planner_table(pl):
 
 
 def planner_loop_table(pl):
-    """report.md's section 5, in process: the 500 Hz loop's ticks while goals are planned."""
+    """report.md's section 6, in process: the 500 Hz loop's ticks while goals are planned."""
     if not pl:
         return []
     first = next(iter(pl.values()))
@@ -310,13 +309,20 @@ def planner_loop_table(pl):
         la, tk, nr = v['late_us'], v['tick_us'], v['not_running_us']
         per = ', '.join(_fmt(r['tick_max_us'], 0) for r in v['rounds'])
         lines.append(
-            f"| {name} | {v['ticks']} | {v['goals']} / {v['plans_taken']} | {_fmt(la['p50'])} / "
-            f"{_fmt(la['p99'])} / {_fmt(la['max'])} | {_fmt(tk['p50'])} / {_fmt(tk['p99'])} / "
-            f"{_fmt(tk['max'])} | {_fmt(nr['p99'])} / {_fmt(nr['max'])} | "
+            f"| {name} | {v['ticks']} | {v['goals']} / {v['plans_taken']} | {_spread(la)} | "
+            f"{_spread(tk)} | {_spread(nr, keys=('p99', 'max'))} | "
             f"{v['late_ticks'] + v['skipped_slots']} of {v['slots']} | {per} |")
     lines += ['', 'Not running = tick wall time - its thread CPU time (preempted, or waiting for '
               'the GIL).']
     return lines
+
+
+P99_MAX, P50_MAX = ('p99', 'max'), ('p50', 'max')
+
+
+def _spread(d, digits=1, keys=('p50', 'p99', 'max')):
+    """'p50 / p99 / max' (or the ``keys`` given) of a stats dict, each with _fmt."""
+    return ' / '.join(_fmt(d[k], digits) for k in keys)
 
 
 def _pct(x):
