@@ -42,6 +42,12 @@ def goal_key(msg):
     return stamp_text(msg.header.stamp), msg.header.frame_id, pose_text(msg)
 
 
+def unstamped(key):
+    """A goal_key whose stamp is zero (sent while a lockstep sim holds t = 0, or by a sender
+    without a clock): such goals cannot be told apart from a resend of the same goal."""
+    return key[0] == '0.000000000'
+
+
 def build(goal_msg, t, outcome, message, level, t_f=None, plan=None):
     """The DiagnosticArray answering ``goal_msg`` (a PoseStamped) at sim time ``t``."""
     stamp, frame, pose = goal_key(goal_msg)

@@ -49,7 +49,7 @@ from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
                                      stamp_to_sec)
 from ptc_msgs_py.fastpath import message_path
-from ptc_msgs_py.goal_status import GoalStatus, goal_key
+from ptc_msgs_py.goal_status import GoalStatus, goal_key, unstamped
 from ptc_msgs_py.loop import WaitLoop, apply_scheduling, settle_before_loop
 from ptc_msgs_py.rosnode import StopFlag, Throttle, ros_context
 from ptc_msgs_py.tickstats import TickStats
@@ -134,7 +134,7 @@ class ControllerNode:
     def on_goal(self, msg):
         key, now = goal_key(msg), time.monotonic()   # ptc goal resends until answered:
         if (key == self.last_goal[0] and now - self.last_goal[1] < RESENT_GOAL
-                and key[0] != '0.000000000'):   # a copy (zero stamps: every goal counts)
+                and not unstamped(key)):   # a copy (zero stamps: every goal counts)
             return
         self.last_goal = (key, now)
         try:

@@ -132,7 +132,7 @@ def await_answer(client, msg, key, timeout):
     tens of ms), so a copy reaches the controller only if the first was lost."""
     deadline = time.monotonic() + timeout
     left = {'at': None}   # when the goal's subscriber was last seen gone
-    period = RESEND_S if key[0] != '0.000000000' else RESEND_UNSTAMPED_S
+    period = RESEND_UNSTAMPED_S if goal_status.unstamped(key) else RESEND_S
     resend = {'at': time.monotonic() + period, 'left': RESENDS}
 
     def done():
