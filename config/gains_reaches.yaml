@@ -296,7 +296,8 @@ pd_kd: 4.5
 posture_kp: 25.0
 posture_kd: 10.0
 posture_reference: start
-path_kp: 100.0
-path_kd: 20.0
+path_kp: 1200.0
+path_kd: 60.0
+path_ki: 8000.0
 damping_threshold: 0.001
 antiwindup_time: 0.05

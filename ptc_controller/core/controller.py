@@ -63,8 +63,9 @@ from ptc_controller.core.rotations import quaternion_from_matrix
 from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
-from ptc_controller.core.tasks.joint_path import (JointPathPoseReference, JointPathPosture,
-                                                  JointTBGReference)
+from ptc_controller.core.tasks.joint_path import (SINGULAR_PHASES, JointPathPoseReference,
+                                                  JointPathPosture, JointTBGReference,
+                                                  PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import Posture
 from ptc_controller.core.tracking import PredefinedTimeTracking
@@ -112,12 +113,14 @@ class PredefinedTimeController:
     priority order (eq. 33: joint limits, pose; then the posture level); ``add_task`` inserts
     another task (tasks/base.Task) without touching the solve. ``reach='goal_aware'``: the
     issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid');
-    ``path_release`` (default True): its path posture level is released near a pose
-    singularity (tasks/joint_path.py; measured better in every sweep cell and in case 3).
+    ``singular_phase`` (goal-aware only): what gives way while the pose level is
+    near-singular and the joint path is active: 'demote' (default) the pose level, 'release'
+    the path level (sessions 2-3's default), 'none' neither (tasks/joint_path.py, "Singular
+    phase").
     """
 
     def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
-                 path_release=True, speed_rows=False):
+                 singular_phase='demote', speed_rows=False):
         if kind not in ('stc', 'pd'):
             raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
         if reach not in REACH_MODES:
@@ -139,7 +142,7 @@ class PredefinedTimeController:
         self.joint_path = self._ik = self.goal_plan = self._plan = None
         self.torque_limit = TORQUE_LIMIT_NM if goal_aware else None
         if goal_aware:
-            self._goal_aware(model, gains, path_release)
+            self._goal_aware(model, gains, singular_phase)
         self.tasks = [self.limits, self.pose] + ([self.posture] if posture else [])
         self.speed = None
         if speed_rows:
@@ -150,14 +153,25 @@ class PredefinedTimeController:
         self.has_goal = False        # False until the first step (then: hold start pose)
         self._reach = None           # (arm_joint_2 height, reach bound), see goal_problem
 
-    def _goal_aware(self, model, gains, release):
+    def _goal_aware(self, model, gains, singular_phase):
         """The joint path, its posture task (wrapping the default one) and pose references."""
+        if singular_phase not in SINGULAR_PHASES:
+            raise ValueError(f'singular_phase must be one of {SINGULAR_PHASES}, got '
+                             f'{singular_phase!r}')
         self.joint_path = JointTBGReference(model.nv, gains.t_s, r=gains.tbg_degree)
+        self.tracking.path = pose_ref = JointPathPoseReference(model, self.joint_path, self.pose)
+        self.pose.sign_hint = pose_ref.hint
+        # 'demote': the pose level gives way while its references are the path's image,
+        # the path level otherwise (a Theorem-1 reference disagrees with the path)
+        demote = singular_phase == 'demote'
         self.posture = JointPathPosture(model.nv, self.joint_path, gains.path_kp,
                                         gains.path_kd, fallback=self.posture,
-                                        released_by=self.pose if release else None,
-                                        eps=gains.damping_threshold)
-        self.tracking.path = JointPathPoseReference(model, self.joint_path, self.pose)
+                                        released_by=None if singular_phase == 'none'
+                                        else self.pose, eps=gains.damping_threshold,
+                                        held_while=pose_ref if demote else None,
+                                        ki=gains.path_ki)
+        if demote:
+            self.pose.weight_rule = PathDemotion(pose_ref, self.pose, gains.damping_threshold)
 
     def add_task(self, task, priority=None):
         """Insert ``task`` at index ``priority`` of ``tasks`` (None: the lowest priority)."""
@@ -222,7 +236,8 @@ class PredefinedTimeController:
         t_i = self.tracking.t_i
         q_i = q - max(t - t_i, 0.0) * qd
         self.joint_path.start(t_i, q_i, qd, plan.q_star, plan.delta)
-        self.tracking.path.enabled = bool(plan.path_ok)
+        # every accepted plan: a path past 180 deg keeps a continuous Q_e (PoseTask "Cover")
+        self.tracking.path.enabled = True
 
     def goal_problem(self, position, q):
         """None if ``position`` is plausible from configuration ``q``, else the reason.

@@ -24,8 +24,6 @@ from ptc_controller.core.goal_ik import Kinematics
 from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
 from ptc_controller.core.tbg import TimeBaseGenerator
 
-H1D_PEAK = 1.875          # max |h1'| t_s for r = 5 (at x = 1/2)
-SPEED_LIMIT = math.pi / 2  # rad/s, the youBot's arm joints (youbot-facts.md)
 
 
 @dataclass
@@ -63,8 +61,11 @@ def path_peaks(model, q_i, qd_i, q_star, t_s, n=81, kin=None):
     return speed, peak, ratio
 
 
-def check(model, q_i, qd_i, q_star, t_s, v_max=SPEED_LIMIT, tau_max=TORQUE_LIMIT_NM):
-    """Feasibility of the TBG joint path q_i -> q* in t_s (module docstring)."""
+def check(model, q_i, qd_i, q_star, t_s, v_max=None, tau_max=TORQUE_LIMIT_NM):
+    """Feasibility of the TBG joint path q_i -> q* in t_s (module docstring); ``v_max``
+    defaults to the URDF's arm joint speed rating (pi/2 rad/s, youbot-facts.md)."""
+    if v_max is None:
+        v_max = float(np.min(model.velocity_limit[ARM]))
     kin = Kinematics(model)
     speed, torque, ratio = path_peaks(model, q_i, qd_i, q_star, t_s, kin=kin)
     ok = speed <= v_max and torque <= tau_max

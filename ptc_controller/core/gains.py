@@ -68,8 +68,9 @@ class Gains:
     posture_kp: float = 25.0
     posture_kd: float = 10.0
     posture_reference: str = 'start'
-    path_kp: float = 100.0
-    path_kd: float = 20.0
+    path_kp: float = 1200.0
+    path_kd: float = 60.0
+    path_ki: float = 8000.0
     damping_threshold: float = 1e-3
     antiwindup_time: float = 0.05
 

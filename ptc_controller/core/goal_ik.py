@@ -52,6 +52,11 @@ import pinocchio as pin
 
 from ptc_controller.core.robot import ARM
 from ptc_controller.core.rotations import matrix_from_quaternion
+from ptc_controller.core.tbg import H1_RATE_PEAK
+
+# q* is searched within SPEED_MARGIN of the arm distance the TBG path covers at the rated
+# speed (GoalIK.speed_box): the margin leaves room for the pose task's own task-space path
+SPEED_MARGIN = 0.9
 
 
 
@@ -150,9 +155,22 @@ class GoalIK:
         the world-frame J is used here with the angular rows scaled by 1/2)."""
         return self.kin.pose_eigenvalue(q)
 
-    def _project(self, q0, q_c, p_d, R_d):
+    def speed_box(self, q_c, t_s):
+        """(lo, hi) of the arm joints reachable from q_c within t_s at the rated speed: the
+        TBG joint path's peak speed is H1_RATE_PEAK |q*_j - q_c,j| / t_s (core/tbg.py), so
+        |q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / H1_RATE_PEAK (v_max: the URDF's), intersected with the iterate box.
+        None when no t_s is given, or when the box is empty for a joint."""
+        if t_s is None:
+            return None
+        reach = SPEED_MARGIN * self.model.velocity_limit[ARM] * float(t_s) / H1_RATE_PEAK
+        qa = np.asarray(q_c, float)[ARM]
+        lo, hi = np.maximum(self.clo, qa - reach), np.minimum(self.chi, qa + reach)
+        return None if np.any(lo > hi) else (lo, hi)
+
+    def _project(self, q0, q_c, p_d, R_d, box=None):
+        clo, chi = (self.clo, self.chi) if box is None else box
         q = q0.copy()
-        q[ARM] = np.clip(q[ARM], self.clo, self.chi)
+        q[ARM] = np.clip(q[ARM], clo, chi)
         Wi0 = self.Winv
         Wi = Wi0.copy()
         for _ in range(self.iters):
@@ -160,7 +178,7 @@ class GoalIK:
             # active set: an arm joint on the box edge is (almost) frozen, so the step is
             # taken by the others instead of being clipped away every iterate
             qa = q[ARM]
-            Wi[ARM] = np.where((qa <= self.clo + 1e-12) | (qa >= self.chi - 1e-12),
+            Wi[ARM] = np.where((qa <= clo + 1e-12) | (qa >= chi - 1e-12),
                                1e-4 * Wi0[ARM], Wi0[ARM])
             JW = J * Wi                                   # J W^-1
             G = JW @ J.T + 1e-10 * np.eye(6)
@@ -169,7 +187,7 @@ class GoalIK:
             d[2] = wrap(d[2])
             dq = Jp @ e + 0.5 * (d - Jp @ (J @ d))
             q = q + dq
-            q[ARM] = np.clip(q[ARM], self.clo, self.chi)
+            q[ARM] = np.clip(q[ARM], clo, chi)
             if np.linalg.norm(e) < 1e-10 and np.linalg.norm(dq) < 1e-7:
                 break
         for lo, hi in ((self.blo, self.bhi), (self.lo, self.hi)):   # Newton polish:
@@ -220,27 +238,46 @@ class GoalIK:
         return float(math.sqrt(np.sum(self.W * d * d)))
 
     # ------------------------------------------------------------------ main
+    def too_fast(self, q, q_c, t_s):
+        """True when the TBG joint path q_c -> q in t_s (from rest) exceeds an arm joint's
+        rated speed: H1_RATE_PEAK |q_j - q_c,j| / t_s > v_max,j (False without a t_s)."""
+        if t_s is None:
+            return False
+        rate = H1_RATE_PEAK * np.abs(q[ARM] - np.asarray(q_c, float)[ARM]) / float(t_s)
+        return bool(np.any(rate > self.model.velocity_limit[ARM]))
+
     def solve(self, p_d, quat_d, q_c, budget_s=None, max_seeds=None, pos_tol=1e-9,
-              rot_tol=1e-9):
+              rot_tol=1e-9, t_s=None):
+        """q* for the goal (p_d, quat_d) from q_c. With ``t_s`` the seeds are first projected
+        inside the speed box (``speed_box``: every arm joint reachable at its rated speed on
+        the TBG path), and again without it only if that pass found no regular candidate
+        outside the buffers; candidates are ranked (buffer class, singular, too fast for
+        t_s, W-distance)."""
         t0 = time.perf_counter()
         p_d = np.asarray(p_d, float)
         R_d = matrix_from_quaternion(quat_d)
         q_c = np.asarray(q_c, float)
         best, best_key, cands, conv, tried = None, None, [], 0, 0
-        for s in self.seeds(q_c, p_d)[:max_seeds]:
-            tried += 1
-            q, rp, rr = self._project(s, q_c, p_d, R_d)
-            if rp <= pos_tol and rr <= rot_tol:
-                conv += 1
-                cls, depth = self._classify(q)
-                lam = self.pose_eigenvalue(q)
-                dist = self.distance(q, q_c)
-                key = (cls, lam < self.lambda_bound, round(dist, 9))
-                cands.append((key, q.copy(), lam))
-                if best_key is None or key < best_key:
-                    best, best_key = (q, rp, rr, depth, lam, dist), key
-            if (budget_s is not None and best_key is not None and best_key[:2] == (0, False)
-                    and time.perf_counter() - t0 > budget_s):
+        box = self.speed_box(q_c, t_s)
+        for pass_box in ((box, None) if box is not None else (None,)):
+            for s in self.seeds(q_c, p_d)[:max_seeds]:
+                tried += 1
+                q, rp, rr = self._project(s, q_c, p_d, R_d, pass_box)
+                if rp <= pos_tol and rr <= rot_tol:
+                    conv += 1
+                    cls, depth = self._classify(q)
+                    lam = self.pose_eigenvalue(q)
+                    dist = self.distance(q, q_c)
+                    key = (cls, lam < self.lambda_bound, self.too_fast(q, q_c, t_s),
+                           round(dist, 9))
+                    cands.append((key, q.copy(), lam))
+                    if best_key is None or key < best_key:
+                        best, best_key = (q, rp, rr, depth, lam, dist), key
+                if (budget_s is not None and best_key is not None
+                        and best_key[:3] == (0, False, False)
+                        and time.perf_counter() - t0 > budget_s):
+                    break
+            if best_key is not None and best_key[:3] == (0, False, False):
                 break
         wall = time.perf_counter() - t0
         if best is None or best_key[0] == 2:

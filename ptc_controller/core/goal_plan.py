@@ -3,7 +3,8 @@
 ``plan_goal(model, position, quat_wxyz, q, qd, t_s)`` is a pure function (numpy + Pinocchio,
 its own Pinocchio data: no state shared with a running controller) returning a ``GoalPlan``:
 
-  1. q* = GoalIK.solve(goal, q)                                        (core/goal_ik.py)
+  1. q* = GoalIK.solve(goal, q, t_s)  (core/goal_ik.py; t_s: arm joints first searched in
+     the box they reach at their rated speed on the TBG path)
   2. among the best-ranked IK candidates of the same class (and the base yaw's +-2 pi
      branches), the first whose TBG joint path q* + h1 (q - q*) keeps the EE orientation on
      the short side of the goal (scalar part of Q_d* x Q >= min(ETA_MIN, ETA_REL eta(t_i)):
@@ -119,10 +120,14 @@ def path_scores(kin, q_i, q_star, quat_goal, n=21, delta=None, box=None):
 
 
 def _choose_path(ik, res, q, quat_goal):
-    """Best (q*, path lambda) among the IK candidates (module docstring, step 2), or None."""
+    """Best (q*, path lambda) among the IK candidates (module docstring, step 2), or None:
+    ranked (too fast for t_s, path lambda below LAM_PATH, -path lambda) among those whose
+    path keeps the orientation on the short side (a slow path near a singularity is
+    preferred to a fast one: the via bump and the singular-phase demotion handle the first,
+    nothing handles the second)."""
     eta_need = min(ETA_MIN, ETA_REL * _eta(quat_goal, ik.kin.ee_pose(q)[1]))
     cls_ok = 1 if res.verdict == 'buffer' else 0
-    best = None
+    best, best_key = None, None
     for key, qc, _ in res.candidates[:CANDIDATES]:
         if key[0] > cls_ok:
             continue
@@ -132,10 +137,11 @@ def _choose_path(ik, res, q, quat_goal):
             eta_p, lam_p = path_scores(ik.kin, q, qk, quat_goal)
             if eta_p < eta_need:
                 continue
-            if best is None or lam_p > best[1]:
-                best = (qk, lam_p)
-            if lam_p >= LAM_PATH:
-                return best, eta_need
+            rank = (key[2], lam_p < LAM_PATH, -lam_p)
+            if best_key is None or rank < best_key:
+                best, best_key = (qk, lam_p), rank
+        if best_key is not None and best_key[:2] == (False, False):
+            break                 # slow and regular: good enough, stop (bounded cost)
     return best, eta_need
 
 
@@ -161,7 +167,7 @@ def plan_goal(model, position, quat_wxyz, q, qd, t_s, ik=None, via_bump=True):
     qd = np.zeros_like(q) if qd is None else np.asarray(qd, float)
     quat = np.asarray(quat_wxyz, float)
     quat = tuple((quat / np.linalg.norm(quat)).tolist())
-    res = ik.solve(np.asarray(position, float), quat, q)
+    res = ik.solve(np.asarray(position, float), quat, q, t_s=t_s)
     info = {'verdict': res.verdict, 'ik_wall_s': res.wall_s,
             'position_residual': res.position_residual,
             'rotation_residual': res.rotation_residual, 'buffer_margin': res.buffer_margin,

@@ -32,6 +32,9 @@ from functools import lru_cache
 import numpy as np
 
 N_CONDITIONS = 6  # value, first and second derivative at both ends of the window
+# max |p1'(x)| of the r = 5 profile (15/8 at x = 1/2): a joint carried by h1 over a distance d
+# peaks at H1_RATE_PEAK d / t_s (goal_ik's speed box, feasibility's closed form)
+H1_RATE_PEAK = 1.875
 
 
 def _basis_rows(x, r):

@@ -57,6 +57,12 @@ from ptc_controller.core.tasks.posture import posture_weight
 from ptc_controller.core.tbg import TimeBaseGenerator
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+SINGULAR_PHASES = ('demote', 'release', 'none')
+INTEGRAL_LIMIT = 0.05    # rad s, per joint: the path level's integral term's clamp
+MAX_DT = 0.05            # s, a longer gap between ticks (paused sim) integrates no more
+# the demoted pose level keeps this weight (not 0) so that it is still solved and its
+# conditioning, which decides when it comes back, is measured every tick
+DEMOTED_WEIGHT = 1e-9
 
 
 def bump(x, t_s):
@@ -129,21 +135,37 @@ class JointPathPosture(Task):
     """The lowest level: the joint TBG path for all nv joints while ``reference.active``,
     else the wrapped default posture task ``fallback`` (tasks/posture.Posture or None).
     ``released_by``: the task (the pose task) whose conditioning releases the path level
-    (posture_weight with threshold ``eps``); None: never released."""
+    (posture_weight with threshold ``eps``); None: never released; ``held_while``: an
+    object whose ``active`` True keeps the level unreleased (the singular phase 'demote')."""
 
     name = 'posture'
 
     def __init__(self, nv, reference, kp=25.0, kd=10.0, fallback=None, released_by=None,
-                 eps=0.0):
+                 eps=0.0, held_while=None, ki=0.0):
         self.reference, self.fallback = reference, fallback
+        self.ki = float(ki)
+        self.integral = np.zeros(nv)     # int (q - q_ref) dt over the current path
+        self._t_prev = None
+        self.held_while = held_while     # e.g. the pose's JointPathPoseReference: never
+        #                                  released while it is active (the pose level is
+        #                                  demoted instead, PathDemotion)
         self.released_by, self.eps = released_by, float(eps)
         self.kp, self.kd = float(kp), float(kd)
         self.jacobian_t = unit_rows_t(nv, range(nv))
         self._empty = Level(unit_rows_t(nv, ()), np.zeros(0))
 
     def capture(self, q):
+        self.integral.fill(0.0)
+        self._t_prev = None
         if self.fallback is not None:
             self.fallback.capture(q)
+
+    def _integrate(self, t, q):
+        """integral += (q - q_ref) dt, each joint clamped to +-INTEGRAL_LIMIT (anti-windup)."""
+        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), MAX_DT)
+        self._t_prev = t
+        self.integral += (q - self.reference.q) * dt
+        np.clip(self.integral, -INTEGRAL_LIMIT, INTEGRAL_LIMIT, out=self.integral)
 
     def compute(self, t, q, qd, terms):
         ref = self.reference
@@ -154,9 +176,14 @@ class JointPathPosture(Task):
         ref.evaluate(t)
         weight = 1.0
         report = None if self.released_by is None else self.released_by.report
-        if report is not None:
+        held = self.held_while is not None and self.held_while.active
+        if report is not None and not held:
             weight = posture_weight(report.min_eigenvalue, self.eps)
-        return Level(self.jacobian_t, ref.target(q, qd, self.kp, self.kd), weight=weight)
+        target = ref.target(q, qd, self.kp, self.kd)
+        if self.ki:
+            self._integrate(t, q)
+            target = target - self.ki * self.integral
+        return Level(self.jacobian_t, target, weight=weight)
 
     def observe(self, report):
         self.report = report
@@ -175,8 +202,26 @@ class JointPathPoseReference:
         self.model, self.reference, self.pose = model, reference, pose
         self.data = model.model.createData()
         self._pose = PoseTask(model.nv)
+        self._pose.sign_hint = self._own_hint
         self._zero = np.zeros(model.nv)
-        self.enabled = False         # the controller enables it for a plan whose path is ok
+        self.enabled = False         # the controller enables it for every accepted plan
+        self._t_i = None             # the path whose Q_e the hint follows (None: none yet)
+
+    def _own_hint(self):
+        """The path's Q_e stays continuous in time (PoseTask "Cover"): its previous value,
+        or None at a path's first evaluation (eta >= 0, as the captured e_1i)."""
+        t_i = self.reference.tbg.t_i
+        if self._t_i != t_i:
+            self._t_i = None
+            return None
+        return self._pose.relative
+
+    def hint(self):
+        """For the controller's pose task (its ``sign_hint``): the path's Q_e of the last
+        evaluation while active on the current path, else None (eta >= 0)."""
+        if not self.active or self._t_i != self.reference.tbg.t_i:
+            return None
+        return self._pose.relative
 
     @property
     def active(self):
@@ -196,6 +241,23 @@ class JointPathPoseReference:
         rp.goal_position[:] = self.pose.goal_position
         rp.goal_quaternion = self.pose.goal_quaternion
         rp.update(terms, ref.qd)
+        self._t_i = self.reference.tbg.t_i
         e1d[:] = rp.e
         e2d[:] = rp.e_dot
         ff[:] = rp.J @ ref.qdd + rp.Jdot_qd
+
+
+class PathDemotion:
+    """The pose level's weight in the singular phase ``'demote'`` (module docstring):
+    posture_weight(lambda_min of the pose level in the previous tick, eps) while the pose
+    references are the joint path's image (``pose_reference.active``: the two levels agree),
+    floored at DEMOTED_WEIGHT; 1 otherwise. ``pose.weight_rule``."""
+
+    def __init__(self, pose_reference, pose, eps):
+        self.pose_reference, self.pose, self.eps = pose_reference, pose, float(eps)
+
+    def __call__(self):
+        report = self.pose.report
+        if not self.pose_reference.active or report is None:
+            return 1.0
+        return max(posture_weight(report.min_eigenvalue, self.eps), DEMOTED_WEIGHT)

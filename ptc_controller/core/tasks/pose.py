@@ -16,6 +16,12 @@ middle term gives the vector part of the relative quaternion
 ((eta_c, eps_c) = Q, (eta_d, eps_d) = Q_d), which vanishes exactly at Q = Q_d. Q and -Q are
 the same rotation, so Q_e is taken with eta >= 0 (shortest path); e_Q = eps.
 
+Cover (beyond the paper, goal-aware reach only). Taking eta >= 0 makes e_Q jump from eps to
+-eps where a motion passes 180 deg from the goal (eta = 0). A joint path whose orientation
+passes there (tasks/joint_path.py) instead keeps its Q_e continuous in time, and the task
+takes the cover of Q_e nearest the path's (``sign_hint``): e_Q stays continuous, both covers
+end at e_Q = 0, and the formulas below hold for either sign (E, E' are linear in (eta, eps)).
+
 Frame and Jacobian. Q = Q_d (x) Q_e means R = R_d R_e, so R_e = R_d^T R maps the current EE
 axes into the goal axes. With R' = R [w_b]x (w_b = R^T w the EE angular velocity in EE axes,
 w the world-axes angular velocity the model's LOCAL_WORLD_ALIGNED Jacobian gives),
@@ -73,6 +79,11 @@ class PoseTask(Task):
         self.quaternion = (1.0, 0.0, 0.0, 0.0)  # current EE orientation (w, x, y, z), w >= 0
         self.goal_position = np.zeros(3)
         self.goal_quaternion = (1.0, 0.0, 0.0, 0.0)
+        self.weight_rule = None  # callable () -> this level's weight (None: 1); beyond the
+        #                          paper: the goal-aware demotion, tasks/joint_path.py
+        self.relative = (1.0, 0.0, 0.0, 0.0)  # Q_e = Q_d* (x) Q of the last update
+        self.sign_hint = None    # callable () -> a Q_e to stay on the side of, or None:
+        #                          eta >= 0 (module docstring, "Cover"; tasks/joint_path.py)
 
     def set_goal(self, position, quat_wxyz):
         position = np.asarray(position, dtype=float).reshape(3)
@@ -87,7 +98,9 @@ class PoseTask(Task):
     def compute(self, t, q, qd, terms):
         """The pose level of eq. 30-33: rows J_r, drift J_r' qd, target u_r."""
         self.update(terms, qd)
-        return Level(self.J.T, self.law.desired(t, self.e, self.e_dot), drift=self.Jdot_qd)
+        weight = 1.0 if self.weight_rule is None else self.weight_rule()
+        return Level(self.J.T, self.law.desired(t, self.e, self.e_dot), drift=self.Jdot_qd,
+                     weight=weight)
 
     def observe(self, report):
         self.report = report
@@ -102,6 +115,10 @@ class PoseTask(Task):
         Qc = quaternion_from_matrix(rows)
         self.quaternion = Qc
         eta, ex, ey, ez = relative_quaternion(Qc, self.goal_quaternion)
+        hint = None if self.sign_hint is None else self.sign_hint()
+        if hint is not None and eta * hint[0] + ex * hint[1] + ey * hint[2] + ez * hint[3] < 0:
+            eta, ex, ey, ez = -eta, -ex, -ey, -ez     # the cover nearest the hint
+        self.relative = (eta, ex, ey, ez)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
         # E R^T with E = 1/2 (eta I + [eps]x): row i of E is (E_i0, E_i1, E_i2)
         h, hx, hy, hz = 0.5 * eta, 0.5 * ex, 0.5 * ey, 0.5 * ez
