@@ -43,6 +43,11 @@ step). Then, from the state captured at t_i:
   - the pose references are the pose error of that path, e^d = e(q_ref(t)) (the tracking's
     ``path`` option, tasks/joint_path.JointPathPoseReference; a documented deviation);
   - the joint-limit rows have integral action (tasks/joint_limits.py, ``mode='pid'``);
+  - the arm joints' rated-speed rows sit between the limit and pose levels
+    (tasks/joint_speed.py, ``speed_rows``);
+  - in a singular phase the pose level's weak directions give way to the path level
+    (tasks/joint_path.py "Singular phase", ``singular_phase``), and a path past 180 deg keeps
+    a continuous Q_e (tasks/pose.py "Cover");
   - the actuator torques are clamped to TORQUE_LIMIT_NM in ``step`` (the plant clamps there
     anyway; a command beyond 10x is *rejected* by the simulator and a driver, which then keep
     the previous command, and a near-singular tick then runs away: measured by the prototype,
@@ -64,8 +69,8 @@ from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 from ptc_controller.core.tasks.joint_path import (SINGULAR_PHASES, JointPathPoseReference,
-                                                  JointPathPosture, JointTBGReference,
-                                                  PathDemotion)
+                                                  DirectionDemotion, JointPathPosture,
+                                                  JointTBGReference, PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import Posture
 from ptc_controller.core.tracking import PredefinedTimeTracking
@@ -114,13 +119,15 @@ class PredefinedTimeController:
     another task (tasks/base.Task) without touching the solve. ``reach='goal_aware'``: the
     issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid');
     ``singular_phase`` (goal-aware only): what gives way while the pose level is
-    near-singular and the joint path is active: 'demote' (default) the pose level, 'release'
-    the path level (sessions 2-3's default), 'none' neither (tasks/joint_path.py, "Singular
-    phase").
+    near-singular and the joint path is active: 'demote_direction' (default) the pose level's
+    weak directions, 'demote' the whole pose level, 'release' the path level (sessions 2-3's
+    default), 'none' neither (tasks/joint_path.py, "Singular phase"). ``speed_rows`` (default:
+    on for the goal-aware reach, off for the paper's): the arm joints' rated-speed rows
+    between the limit and pose levels (tasks/joint_speed.py).
     """
 
     def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
-                 singular_phase='demote', speed_rows=False):
+                 singular_phase='demote_direction', speed_rows=None):
         if kind not in ('stc', 'pd'):
             raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
         if reach not in REACH_MODES:
@@ -145,8 +152,11 @@ class PredefinedTimeController:
             self._goal_aware(model, gains, singular_phase)
         self.tasks = [self.limits, self.pose] + ([self.posture] if posture else [])
         self.speed = None
+        if speed_rows is None:
+            speed_rows = goal_aware
         if speed_rows:
-            self.speed = self.add_task(JointSpeedLimits(arm_idx, nv), priority=1)
+            self.speed = self.add_task(JointSpeedLimits(arm_idx, nv, model.velocity_limit[ARM]),
+                                       priority=1)
         self.stack = LevelStack(nv, gains.damping_threshold)
         self.hid = self.stack.hid
         self._tau9 = np.zeros(9)
@@ -163,7 +173,7 @@ class PredefinedTimeController:
         self.pose.sign_hint = pose_ref.hint
         # 'demote': the pose level gives way while its references are the path's image,
         # the path level otherwise (a Theorem-1 reference disagrees with the path)
-        demote = singular_phase == 'demote'
+        demote = singular_phase.startswith('demote')
         self.posture = JointPathPosture(model.nv, self.joint_path, gains.path_kp,
                                         gains.path_kd, fallback=self.posture,
                                         released_by=None if singular_phase == 'none'
@@ -171,7 +181,8 @@ class PredefinedTimeController:
                                         held_while=pose_ref if demote else None,
                                         ki=gains.path_ki)
         if demote:
-            self.pose.weight_rule = PathDemotion(pose_ref, self.pose, gains.damping_threshold)
+            rule = PathDemotion if singular_phase == 'demote' else DirectionDemotion
+            self.pose.demotion = rule(pose_ref, self.pose, gains.damping_threshold)
 
     def add_task(self, task, priority=None):
         """Insert ``task`` at index ``priority`` of ``tasks`` (None: the lowest priority)."""

@@ -42,14 +42,12 @@ class Gains:
     posture_kp/kd       null-space arm posture level (ours; tasks/posture.py), critically
                         damped K_d = 2 sqrt(K_p)
     posture_reference   'start' (arm shape at the goal's start) or 'mid' (mid-range)
-    path_kp/kd          the goal-aware reach's joint-path level (ours; tasks/joint_path.py):
-                        K_p = 100, K_d = 20 = 2 sqrt(K_p). Stiffer than posture_kp because
-                        under the 0.8 model this level alone holds the 2-D self-motion on
-                        the path (PD: deviation ~ deficit / (c K_p)); measured under the
-                        0.8 model + force, t_s = 4 s, every k2 >= 60: 25/10 -> 100/20 took
-                        one sweep reach's largest joint deviation from the path from 1.10
-                        to 0.51 rad, and the runs above pi/2 rad/s from 26 to 12 of 40
-                        seeded reaches (converged: 34 -> 35)
+    path_kp/kd/ki       the goal-aware reach's joint-path level (ours; tasks/joint_path.py):
+                        a PID with a triple pole at -20 rad/s (1200 / 60 / 8000): under the
+                        0.8 model this level alone holds the 2-D self-motion on the path and,
+                        in a singular phase, carries the whole motion (the pose level is
+                        demoted); measured reasons in tasks/joint_path.py. Sessions 2-3 used
+                        a PD 100/20 (K_d = 2 sqrt(K_p)), with the path released instead.
     damping_threshold   eigenvalue below which the hierarchy's inverse is damped (hierarchy.py)
     antiwindup_time     T_aw of the STC integrator's back-calculation (super_twisting.py);
                         0 disables it. It acts only where the hierarchy cannot realise u.

@@ -26,7 +26,16 @@ at mid-range, q_c with the base yaw turned by +-pi/2 and pi (the base yaw + arm_
 self-motion has several branches), and ``n_random`` draws of a fixed-seed generator
 (arm uniform in the buffered box, base placed 0.35 m behind the goal). Candidates are ranked
 lexicographically: (buffer class: 0 outside every buffer, 1 inside a buffer, 2 beyond a hard
-limit), (lambda_min below bound), W-distance. The weights are per unit: base x, y per metre,
+limit), (lambda_min below bound), (too fast: the TBG joint path from q_c to q* in t_s
+exceeds an arm joint's rated speed), W-distance.
+
+Speed box (issue 13 item 4; ``solve(..., t_s=...)``). The TBG joint path's peak speed is
+H1_RATE_PEAK |q*_j - q_c,j| / t_s, so with a t_s the seeds are first projected inside the box
+|q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / H1_RATE_PEAK (v_max: the URDF's pi/2 rad/s),
+intersected with the buffered box; only if that pass finds no regular candidate outside the
+buffers are they projected again without it. Measured (plan only, 40 sweep goals, t_s = 4 s):
+without the box 3 of 40 predicted above pi/2 rad/s with a q* nearer in the W metric but
+3.9 rad away on arm_joint_5; with it 1 (a goal the box cannot reach). The weights are per unit: base x, y per metre,
 yaw per radian, arm per radian (defaults favour moving the base rather than the arm, whose
 joints are rated pi/2 rad/s).
 

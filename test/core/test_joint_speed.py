@@ -3,13 +3,15 @@ rating, a target that pulls the speed back to v_on, and a hierarchy that respect
 import numpy as np
 import pytest
 
-from ptc_controller.core.tasks.joint_speed import SPEED_LIMIT, JointSpeedLimits
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 
 ARM = np.arange(3, 8)
+SPEED_LIMIT = float(RobotModel().velocity_limit[ARM].min())     # the URDF's pi/2 rad/s
 
 
 def rows(qd_arm, **kw):
-    task = JointSpeedLimits(ARM, 8, **kw)
+    task = JointSpeedLimits(ARM, 8, RobotModel().velocity_limit[ARM], **kw)
     qd = np.zeros(8)
     qd[ARM] = qd_arm
     level = task.compute(0.0, np.zeros(8), qd, None)
@@ -36,11 +38,12 @@ def test_activation_is_smooth_and_full_at_the_rating():
 def test_target_pulls_the_speed_back_to_the_onset_speed():
     task, level = rows([3.0, -3.0, 0.0, 0.0, 0.0], k_v=20.0)
     v_on = task.v_on
-    assert level.target[0] == pytest.approx(-20.0 * (3.0 - v_on))
-    assert level.target[1] == pytest.approx(+20.0 * (3.0 - v_on))
+    assert level.target[0] == pytest.approx(-20.0 * (3.0 - v_on[0]))
+    assert level.target[1] == pytest.approx(+20.0 * (3.0 - v_on[1]))
 
 
 def test_bad_parameters_are_refused():
-    for kw in ({'v_max': 0.0}, {'on_fraction': 1.0}, {'k_v': -1.0}):
+    for kw in ({'v_max': 0.0}, {'v_max': [1.0, 1.0, -1.0, 1.0, 1.0]},
+               {'v_max': 1.0, 'on_fraction': 1.0}, {'v_max': 1.0, 'k_v': -1.0}):
         with pytest.raises(ValueError):
             JointSpeedLimits(ARM, 8, **kw)

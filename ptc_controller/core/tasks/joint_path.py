@@ -19,20 +19,37 @@ planner (core/goal_plan.py) picks delta when the straight path passes near a pos
 Posture task (``JointPathPosture``, lowest level). With a path started it asks, for all 8
 joints (base AND arm), in the null space of the limit and pose levels,
 
-    qdd* = qdd_ref - K_p (q - q_ref) - K_d (qd - qd_ref).
+    qdd* = qdd_ref - K_p (q - q_ref) - K_d (qd - qd_ref) - K_i int (q - q_ref) dt.
 
 Deviation from tasks/posture.py (which holds the start arm shape and leaves the base free):
 the base rows are needed because the A-weighted inverse (eq. 15) otherwise leaves the heavy
 base behind and the light arm carries the motion into a limit or a singularity (issue 13).
-Release near a pose singularity (``released_by``; the controller's goal-aware default, its
-``path_release``; the prototype had it off): the level's weight is tasks/posture.posture_weight
-of the pose level's smallest eigenvalue, the default posture's rule. Measured on Table 1
-case 3 with the derived gains (singular start, tool vertical): without the release the held
-path keeps the robot in the singular configuration while the pose reference moves on (peak
-arm speed 16.8 rad/s, 20 N m); released, 7.2 rad/s and 10.7 N m (the paper reach's figures),
-converged, no limit crossed. Sweep (50 seeded reaches x t_s 1/2/4/8 s, converged at t_f
-without crossing): nominal 64/68/78/80 % -> 90/94/94/94 %, 0.8 model + 2 sin(t) N with the
-derived gains 10/18/24/32 % -> 14/18/30/40 %.
+
+Singular phase (the controller's ``singular_phase``; default 'demote'). Where the pose
+level is near-singular (its smallest eigenvalue lambda below 2 eps, eps the damping threshold)
+the 6 task rows no longer fix the motion, and the damped pose level lets the robot drift in
+its weak directions. Since the pose references are this path's image (below), the path
+level alone then describes the same motion without any singularity (joint space has none):
+  - 'demote' (default): the *pose* level's weight (``PathDemotion``) is posture_weight(lambda,
+    eps): 1 above 2 eps, 0 (floored at DEMOTED_WEIGHT) at eps, C2 in between; the torque is the
+    blend of the solutions with and without the pose level (level_stack.py), so in the
+    singular phase the path level under the limit rows carries the robot and the pose level
+    takes over again once regular. The pose law's anti-windup sees the achieved e'' of the
+    blend, so the STC integrator does not wind up meanwhile.
+  - 'release': the *path* level's weight is that function (sessions 2-3's default; kept for
+    comparison): the damped pose level alone moves the robot through the singular phase.
+Measured (40 seeded sweep reaches, t_s = 4 s, in-process, /tmp scripts of the session that
+chose it; the sweep in ``ptc bench paper`` measures the default): nominal, release ->
+demote: converged without crossing 38 -> 39 of 40, above pi/2 rad/s 8 -> 3 (the pose
+level's weak-direction transients of up to 47 rad/s are gone); 0.8 model + force with the
+'reaches' gains and the path PID below: 36 -> 37 of 40, above pi/2 rad/s 15 -> 6.
+Path gains (gains.path_kp/kd/ki = 1200/60/8000, a triple pole at -20 rad/s): under the 0.8
+model the path level alone holds the 2-D self-motion, and a PD leaves a deviation ~ deficit
+/ (0.8 K_p) that grows into the singular phases (measured: 0.35 rad within 0.4 s with
+100/20); the integral term (clamped at INTEGRAL_LIMIT per joint, reset at each path start)
+removes the steady part, which the demoted pose level cannot correct at a singular q*
+(40 reaches, 0.8 model: PD 1200/60 -> PID: pose error at t_f of a singular q* 8.2 -> 2.4 mm,
+of a buffer q* 5.1 -> 0.46 mm).
 Without a path (no q* given, a hold, or an unreachable goal) the task is the default posture
 task it wraps (``fallback``).
 
@@ -45,7 +62,11 @@ keeps its predefined-time argument (s = 0 => e = e^d, which vanishes at t_f). Re
 straight task-space path of the paper's reference forces the 2-D self-motion through
 configurations nobody chose (limits, singularities, 7-73 rad/s arm speeds, issue 13); the
 image of a joint path is consistent with the posture level (both are satisfied at q = q_ref)
-and its joint speeds are known at goal time.
+and its joint speeds are known at goal time. A path whose orientation passes 180 deg from
+the goal keeps its Q_e continuous (tasks/pose.py "Cover"), so every accepted plan uses it
+(sessions 2-3 fell back to Theorem 1's references for such a path, which then disagreed
+with the path level: measured 5 of 100 sweep goals at t_s = 4 s, all converged with the
+continuous cover, nominal).
 """
 import numpy as np
 import pinocchio as pin
@@ -57,7 +78,7 @@ from ptc_controller.core.tasks.posture import posture_weight
 from ptc_controller.core.tbg import TimeBaseGenerator
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-SINGULAR_PHASES = ('demote', 'release', 'none')
+SINGULAR_PHASES = ('demote', 'demote_direction', 'release', 'none')
 INTEGRAL_LIMIT = 0.05    # rad s, per joint: the path level's integral term's clamp
 MAX_DT = 0.05            # s, a longer gap between ticks (paused sim) integrates no more
 # the demoted pose level keeps this weight (not 0) so that it is still solved and its
@@ -248,16 +269,61 @@ class JointPathPoseReference:
 
 
 class PathDemotion:
-    """The pose level's weight in the singular phase ``'demote'`` (module docstring):
-    posture_weight(lambda_min of the pose level in the previous tick, eps) while the pose
+    """Singular phase ``'demote'`` (module docstring), the pose task's ``demotion``: its level
+    with weight posture_weight(lambda_min of the previous tick, eps) while the pose
     references are the joint path's image (``pose_reference.active``: the two levels agree),
-    floored at DEMOTED_WEIGHT; 1 otherwise. ``pose.weight_rule``."""
+    floored at DEMOTED_WEIGHT; 1 otherwise."""
 
     def __init__(self, pose_reference, pose, eps):
         self.pose_reference, self.pose, self.eps = pose_reference, pose, float(eps)
 
-    def __call__(self):
+    def weight(self):
         report = self.pose.report
         if not self.pose_reference.active or report is None:
             return 1.0
         return max(posture_weight(report.min_eigenvalue, self.eps), DEMOTED_WEIGHT)
+
+    def level(self, pose, u, terms):
+        return Level(pose.J.T, u, drift=pose.Jdot_qd, weight=self.weight())
+
+    @staticmethod
+    def to_task(achieved):
+        return achieved
+
+
+class DirectionDemotion:
+    """Singular phase ``'demote_direction'`` (module docstring), the pose task's ``demotion``:
+    only the pose level's weak directions give way. Near a singularity (the previous tick's
+    smallest eigenvalue below GATE eps) the level's rows are rotated into the eigenbasis U of
+    G = J A^-1 J^T (the pose level's matrix before the limit rows), u -> U^T u, and the row of
+    eigenvalue lambda_k gets the activation posture_weight(lambda_k, eps) (level_stack.py's
+    continuous inverse: absent at eps, full from 2 eps); the other directions keep the STC
+    law, the weak ones are left to the path level below. ``to_task`` rotates the achieved
+    task acceleration back for the law's anti-windup."""
+
+    GATE = 4.0
+
+    def __init__(self, pose_reference, pose, eps):
+        self.pose_reference, self.pose, self.eps = pose_reference, pose, float(eps)
+        self.U = None                # rotation of the last level (None: rows as e_r's)
+        self.lam_min = np.inf        # smallest eigenvalue of G measured here last tick
+
+    def _near_singular(self):
+        report = self.pose.report
+        lam = np.inf if report is None or self.U is not None else report.min_eigenvalue
+        return min(lam, self.lam_min) < self.GATE * self.eps
+
+    def level(self, pose, u, terms):
+        self.U = None
+        if not self.pose_reference.active or not self._near_singular():
+            self.lam_min = np.inf
+            return Level(pose.J.T, u, drift=pose.Jdot_qd)
+        Jt = pose.J.T
+        lam, U = np.linalg.eigh(Jt.T @ np.linalg.solve(terms.A, Jt))
+        self.lam_min = float(lam[0])
+        self.U = U
+        act = np.array([posture_weight(float(v), self.eps) for v in lam])
+        return Level(Jt @ U, u @ U, drift=pose.Jdot_qd @ U, activation=act)
+
+    def to_task(self, achieved):
+        return achieved if self.U is None else self.U @ achieved

@@ -23,19 +23,20 @@ import numpy as np
 
 from ptc_controller.core.tasks.base import Level, Task, index_view, smoothstep5, unit_rows_t
 
-SPEED_LIMIT = np.pi / 2     # rad/s, youbot-facts.md (arm joints)
-
 
 class JointSpeedLimits(Task):
     """Speed rows for the joints ``joint_index`` of an nv-joint model (module docstring)."""
 
     name = 'joint_speed'
 
-    def __init__(self, joint_index, nv, v_max=SPEED_LIMIT, on_fraction=0.8, k_v=20.0):
-        if not 0.0 < on_fraction < 1.0 or v_max <= 0.0 or k_v <= 0.0:
-            raise ValueError('joint speed rows: need v_max > 0, 0 < on_fraction < 1, k_v > 0')
+    def __init__(self, joint_index, nv, v_max, on_fraction=0.8, k_v=20.0):
+        """``v_max``: the joints' rated speeds (scalar or one per joint; the controller
+        passes the URDF's, model.velocity_limit)."""
         self.index = np.asarray(joint_index, int)
-        self.v_max, self.v_on, self.k_v = float(v_max), float(on_fraction * v_max), float(k_v)
+        v_max = np.broadcast_to(np.asarray(v_max, float), self.index.shape).copy()
+        if not 0.0 < on_fraction < 1.0 or np.any(v_max <= 0.0) or k_v <= 0.0:
+            raise ValueError('joint speed rows: need v_max > 0, 0 < on_fraction < 1, k_v > 0')
+        self.v_max, self.v_on, self.k_v = v_max, on_fraction * v_max, float(k_v)
         self.jacobian_t = unit_rows_t(nv, self.index)
         self._take = index_view(self.index)
         n = self.index.size
@@ -45,7 +46,7 @@ class JointSpeedLimits(Task):
     def compute(self, t, q, qd, terms):
         v = qd[self._take]
         speed = np.abs(v)
-        if float(speed.max(initial=0.0)) <= self.v_on:       # the usual tick: no row active
+        if not np.any(speed > self.v_on):                    # the usual tick: no row active
             self.activation.fill(0.0)
             self.target.fill(0.0)
         else:

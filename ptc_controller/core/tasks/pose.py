@@ -79,8 +79,8 @@ class PoseTask(Task):
         self.quaternion = (1.0, 0.0, 0.0, 0.0)  # current EE orientation (w, x, y, z), w >= 0
         self.goal_position = np.zeros(3)
         self.goal_quaternion = (1.0, 0.0, 0.0, 0.0)
-        self.weight_rule = None  # callable () -> this level's weight (None: 1); beyond the
-        #                          paper: the goal-aware demotion, tasks/joint_path.py
+        self.demotion = None     # beyond the paper: the goal-aware reach's singular phase,
+        #                          tasks/joint_path.py (PathDemotion, DirectionDemotion)
         self.relative = (1.0, 0.0, 0.0, 0.0)  # Q_e = Q_d* (x) Q of the last update
         self.sign_hint = None    # callable () -> a Q_e to stay on the side of, or None:
         #                          eta >= 0 (module docstring, "Cover"; tasks/joint_path.py)
@@ -98,14 +98,18 @@ class PoseTask(Task):
     def compute(self, t, q, qd, terms):
         """The pose level of eq. 30-33: rows J_r, drift J_r' qd, target u_r."""
         self.update(terms, qd)
-        weight = 1.0 if self.weight_rule is None else self.weight_rule()
-        return Level(self.J.T, self.law.desired(t, self.e, self.e_dot), drift=self.Jdot_qd,
-                     weight=weight)
+        u = self.law.desired(t, self.e, self.e_dot)
+        if self.demotion is not None:
+            return self.demotion.level(self, u, terms)
+        return Level(self.J.T, u, drift=self.Jdot_qd)
 
     def observe(self, report):
         self.report = report
         if self.law is not None:
-            self.law.realised(report.achieved())
+            achieved = report.achieved()
+            if self.demotion is not None:       # its rows may be a rotation of e_r's
+                achieved = self.demotion.to_task(achieved)
+            self.law.realised(achieved)
 
     def update(self, terms, qd):
         """e_r, e_r', J_r and J_r' qd (eq. 30-32) for the model terms and qd; returns self."""

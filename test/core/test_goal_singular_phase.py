@@ -1,0 +1,130 @@
+"""Goal-aware reach, session 4 additions (issue 13): the singular phase's pose demotion
+(tasks/joint_path.PathDemotion), the path level's integral term, the continuous Q_e cover
+(tasks/pose.PoseTask.sign_hint) and the IK's speed box (core/goal_ik.GoalIK.speed_box)."""
+import math
+
+import numpy as np
+import pytest
+
+from ptc_controller.core import cases as C
+from ptc_controller.core.controller import PredefinedTimeController
+from ptc_controller.core.gains import load_gains
+from ptc_controller.core.goal_ik import SPEED_MARGIN, GoalIK
+from ptc_controller.core.model import RobotModel
+from ptc_controller.core.robot import ARM
+from ptc_controller.core.tasks.joint_path import (DEMOTED_WEIGHT, INTEGRAL_LIMIT,
+                                                  JointPathPosture, JointTBGReference,
+                                                  PathDemotion)
+from ptc_controller.core.tasks.pose import PoseTask
+from ptc_controller.core.tbg import H1_RATE_PEAK
+
+
+@pytest.fixture(scope='module')
+def model():
+    return RobotModel()
+
+
+class _Active:
+    def __init__(self, active):
+        self.active = active
+
+
+class _Pose:
+    report = None
+
+
+def _report(lam):
+    return type('R', (), {'min_eigenvalue': lam})()
+
+
+def test_demotion_weight_follows_the_pose_levels_conditioning():
+    pose, ref = _Pose(), _Active(True)
+    rule = PathDemotion(ref, pose, 1e-3)
+    assert rule.weight() == 1.0                                    # no report yet
+    for lam, w in ((5e-4, DEMOTED_WEIGHT), (1e-3, DEMOTED_WEIGHT), (2e-3, 1.0), (1.0, 1.0)):
+        pose.report = _report(lam)
+        assert rule.weight() == w
+    pose.report = _report(1.5e-3)
+    assert DEMOTED_WEIGHT < rule.weight() < 1.0                    # C2 blend in between
+    ref.active = False                                      # Theorem-1 references: never
+    pose.report = _report(1e-6)
+    assert rule.weight() == 1.0
+
+
+def test_path_level_is_held_while_the_pose_references_are_the_path():
+    pose, pose_ref = _Pose(), _Active(True)
+    ref = JointTBGReference(8, 1.0)
+    ref.start(0.0, np.zeros(8), np.zeros(8), np.ones(8))
+    task = JointPathPosture(8, ref, released_by=pose, eps=1e-3, held_while=pose_ref)
+    pose.report = _report(1e-6)
+    assert task.compute(0.1, np.zeros(8), np.zeros(8), None).weight == 1.0
+    pose_ref.active = False                                 # disagreeing references: released
+    assert task.compute(0.2, np.zeros(8), np.zeros(8), None).weight == 0.0
+
+
+def test_path_integral_accumulates_clamps_and_resets():
+    ref = JointTBGReference(8, 10.0)
+    ref.start(0.0, np.zeros(8), np.zeros(8), np.zeros(8))   # q_ref = 0 throughout
+    task = JointPathPosture(8, ref, kp=0.0, kd=0.0, ki=100.0)
+    q = np.full(8, 0.01)
+    task.compute(0.0, q, np.zeros(8), None)                  # first tick: no dt yet
+    level = task.compute(0.002, q, np.zeros(8), None)
+    np.testing.assert_allclose(task.integral, 0.01 * 0.002)
+    np.testing.assert_allclose(level.target, -100.0 * 0.01 * 0.002)
+    for k in range(2, 400):
+        task.compute(0.002 * k, np.full(8, 10.0), np.zeros(8), None)
+    np.testing.assert_allclose(task.integral, INTEGRAL_LIMIT)   # clamped
+    task.capture(q)
+    assert not task.integral.any()
+
+
+def _update(model, pose, q, qd):
+    return pose.update(model.compute(q, qd), qd)
+
+
+def test_sign_hint_picks_the_cover_and_negates_the_rotation_rows(model):
+    q0 = np.asarray(C.start(1)[0], float)
+    qd = np.linspace(-0.3, 0.4, 8)
+    a, b = PoseTask(8), PoseTask(8)
+    for task in (a, b):
+        task.set_goal(*C.goal())
+    _update(model, a, q0, qd)
+    assert a.relative[0] >= 0.0                              # default: eta >= 0
+    b.sign_hint = lambda: tuple(-x for x in a.relative)
+    _update(model, b, q0, qd)
+    np.testing.assert_allclose(b.relative, -np.asarray(a.relative), atol=1e-15)
+    np.testing.assert_allclose(b.e[:3], a.e[:3], atol=1e-15)
+    np.testing.assert_allclose(b.e[3:], -a.e[3:], atol=1e-15)
+    np.testing.assert_allclose(b.J[3:], -a.J[3:], atol=1e-15)
+    np.testing.assert_allclose(b.Jdot_qd[3:], -a.Jdot_qd[3:], atol=1e-14)
+    # the negated cover's rate is still J qd: finite difference along qd
+    dt = 1e-6
+    e0 = b.e.copy()
+    _update(model, b, q0 + dt * qd, qd)
+    np.testing.assert_allclose((b.e - e0) / dt, b.e_dot, atol=1e-5)
+
+
+def test_speed_box_bounds_and_too_fast(model):
+    ik = GoalIK(model)
+    q_c = np.asarray(C.start(1)[0], float)
+    lo, hi = ik.speed_box(q_c, 1.0)
+    reach = SPEED_MARGIN * model.velocity_limit[ARM] * 1.0 / H1_RATE_PEAK
+    np.testing.assert_allclose(lo, np.maximum(ik.clo, q_c[ARM] - reach))
+    np.testing.assert_allclose(hi, np.minimum(ik.chi, q_c[ARM] + reach))
+    assert ik.speed_box(q_c, None) is None
+    q = q_c.copy()
+    q[5] += math.pi / 2 * 4.0 / H1_RATE_PEAK * 1.01           # just beyond at t_s = 4
+    assert ik.too_fast(q, q_c, 4.0) and not ik.too_fast(q, q_c, 4.2)
+    assert not ik.too_fast(q, q_c, None)
+
+
+def test_plan_prefers_a_configuration_within_the_rated_speed(model):
+    """Sweep goal 7 (seed 0): the W-nearest IK candidate's path passes near a pose
+    singularity (lambda < LAM_PATH); the next one with a regular path turns arm_joint_5 by
+    3.9 rad (1.8 rad/s at t_s = 4 s), which sessions 2-3 chose; the slow one is kept now."""
+    from ptc_controller.tools import sweep
+    p = sweep.make_problems(8, 0)[7]
+    ctl = PredefinedTimeController(model, load_gains('paper', t_s=4.0), reach='goal_aware')
+    plan = ctl.plan_goal(p['goal_p'], p['goal_q'], p['q0'])
+    assert plan.accepted and plan.feasible
+    assert plan.feasibility.peak_arm_speed <= math.pi / 2
