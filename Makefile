@@ -30,6 +30,9 @@ $(DEPS_STAMP): setup.py | $(VPY)
 $(PKG_STAMP): $(DEPS_STAMP) $(SOURCES)
 	rm -rf build
 	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --force-reinstall .
+	@# compile the numba kernels of core/fast_hierarchy.py into their on-disk cache now
+	@# (~30-45 s on 2 shared cores), not in the first controller or test that loads them
+	cd / && $(abspath $(VPY)) -c 'from ptc_controller.core.fast_hierarchy import warm_up; print(f"numba kernels: {warm_up():.1f} s")'
 	touch $@
 
 install: $(PKG_STAMP)

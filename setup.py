@@ -17,6 +17,7 @@ PYPI_RUNTIME = [
     'ros-jazzy-common-interfaces==5.3.6',
     'pin==4.0.0',  # 4.0.0: the libpinocchio that TSID 1.10.0 (the benchmark's peer) matches
     'numpy==2.4.6',
+    'numba==0.68.1',  # the compiled level stack (core/fast_hierarchy.py, issue 18)
     'pybullet==3.2.7',
     'mcap==1.6.0',
     'mcap-ros2-support==0.6.0',

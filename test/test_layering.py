@@ -14,7 +14,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ('ptc_controller', 'ptc_sim', 'ptc_msgs_py')
-CORE_THIRD_PARTY = {'numpy', 'pinocchio', 'yaml'}
+CORE_THIRD_PARTY = {'numpy', 'pinocchio', 'yaml', 'numba'}  # numba: core/fast_*.py (issue 18)
 MAX_MODULE_LINES = 450
 MAX_FUNCTION_LINES = 60
 # Report writers: long because they write one document top to bottom (issue 12 allows it).

@@ -60,7 +60,7 @@ import numpy as np
 from ptc_controller.core import actuation, goal_plan
 from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix
-from ptc_controller.core.level_stack import LevelStack
+from ptc_controller.core.fast_hierarchy import new_stack
 from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 from ptc_controller.core.tasks.joint_path import (JointPathPoseReference, JointPathPosture,
@@ -144,7 +144,7 @@ class PredefinedTimeController:
         self.speed = None
         if speed_rows:
             self.speed = self.add_task(JointSpeedLimits(arm_idx, nv), priority=1)
-        self.stack = LevelStack(nv, gains.damping_threshold)
+        self.stack = new_stack(nv, gains.damping_threshold)   # fast_hierarchy.py
         self.hid = self.stack.hid
         self._tau9 = np.zeros(9)
         self.has_goal = False        # False until the first step (then: hold start pose)
