@@ -62,6 +62,14 @@ def load_before(rev, repo='.'):
         return None, f'importing {rev}: {exc!r}'
 
 
+def _before_module(before, name):
+    """``name`` of the earlier revision: core/<name>.py (today's layout) or <name>.py."""
+    try:
+        return importlib.import_module(f'{before.__name__}.core.{name}')
+    except ModuleNotFoundError:
+        return importlib.import_module(f'{before.__name__}.{name}')
+
+
 def _new_controllers(traj, kinds, with_tsid, before=None):
     goal_p, goal_q = cases.goal()
     t0 = float(traj['t'][0])
@@ -72,8 +80,7 @@ def _new_controllers(traj, kinds, with_tsid, before=None):
         c.set_goal(t0, goal_p, goal_q)
         ctls[kind] = c
     if before is not None:
-        old_ctl = importlib.import_module(before.__name__ + '.controller')
-        old_model = importlib.import_module(before.__name__ + '.model')
+        old_ctl, old_model = (_before_module(before, name) for name in ('controller', 'model'))
         for kind in kinds:
             c = old_ctl.PredefinedTimeController(
                 old_model.RobotModel(inertia_scale=traj['model_scale']), traj['gains'],
