@@ -24,6 +24,14 @@ GOLDEN = Path(__file__).parent / 'data' / 'default_trajectory_7a0c5b2.json'
 TICKS, EVERY, DT = 1500, 25, 0.002
 
 
+@pytest.fixture(autouse=True)
+def reference_stack(monkeypatch):
+    """The recording is compared to 1e-9 through a closed loop from a singular start, which
+    amplifies rounding: these tests step the numpy reference stack (the compiled default
+    agrees with it to rounding, test_fast_hierarchy.py)."""
+    monkeypatch.setenv('PTC_STACK', 'reference')
+
+
 def trajectory(ctl, q0, ticks=TICKS):
     """(torques every EVERY ticks (k, 9), final q, final qd) of the closed loop above."""
     true = RobotModel()
