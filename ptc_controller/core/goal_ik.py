@@ -33,9 +33,11 @@ Speed box (issue 13 item 4; ``solve(..., t_s=...)``). The TBG joint path's peak 
 H1_RATE_PEAK |q*_j - q_c,j| / t_s, so with a t_s the seeds are first projected inside the box
 |q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / H1_RATE_PEAK (v_max: the URDF's pi/2 rad/s),
 intersected with the buffered box; only if that pass finds no regular candidate outside the
-buffers are they projected again without it. Measured (plan only, 40 sweep goals, t_s = 4 s):
-without the box 3 of 40 predicted above pi/2 rad/s with a q* nearer in the W metric but
-3.9 rad away on arm_joint_5; with it 1 (a goal the box cannot reach). The weights are per unit: base x, y per metre,
+buffers are they projected again without it. Measured (plan only, the sweep's 100 goals of
+seed 0 from their starts, a one-off script of session 4 that patched the box out): plans
+predicted above pi/2 rad/s at t_s = 2 s 44 -> 25, at t_s = 4 s 6 -> 1; plan wall time median
+0.57 -> 0.91-1.13 s, max 1.2 -> 3.7 s on the loaded 2-core machine (the second pass; the
+sweep and the node's worker pay it, never the 500 Hz loop). The weights are per unit: base x, y per metre,
 yaw per radian, arm per radian (defaults favour moving the base rather than the arm, whose
 joints are rated pi/2 rad/s).
 
@@ -44,7 +46,7 @@ warning), 'buffer' (only class 1 found: accepted with a warning; the limit rows 
 active at t_f), 'unreachable' (no seed converged within the hard limits: reject).
 
 Cost: pure numpy + Pinocchio, ~20-60 us per iteration; worst case bounded by
-len(seeds) x (iters + 2 polish) iterations (11 x 120), measured by the prototype on 50 sweep
+2 passes x len(seeds) x (iters + 2 polish) iterations (2 x 11 x 120), measured by the prototype on 50 sweep
 goals: median 41 ms, max 258 ms, i.e. 20-130 control periods. It must therefore NOT run
 inside ``PredefinedTimeController.step``: the caller solves it off the control path (the
 node: a worker thread or process; the goal's TBG window starts when q* is ready, with the
@@ -154,7 +156,9 @@ class GoalIK:
         pin.forwardKinematics(m, d, q)
         pin.updateFramePlacement(m, d, self._fid)
         pl = d.oMf[self._fid]
-        e = np.r_[p_d - pl.translation, pin.log3(R_d @ pl.rotation.T)]
+        e = np.empty(6)              # (not np.r_: its indexing machinery cost 10 % of a plan)
+        e[:3] = p_d - pl.translation
+        e[3:] = pin.log3(R_d @ pl.rotation.T)
         J = pin.computeFrameJacobian(m, d, q, self._fid, self._lwa)
         return e, J
 

@@ -127,10 +127,13 @@ def _choose_path(ik, res, q, quat_goal):
     nothing handles the second)."""
     eta_need = min(ETA_MIN, ETA_REL * _eta(quat_goal, ik.kin.ee_pose(q)[1]))
     cls_ok = 1 if res.verdict == 'buffer' else 0
-    best, best_key = None, None
-    for key, qc, _ in res.candidates[:CANDIDATES]:
-        if key[0] > cls_ok:
-            continue
+    best, best_key, seen = None, None, []
+    for key, qc, _ in res.candidates:
+        if len(seen) == CANDIDATES:
+            break
+        if key[0] > cls_ok or any(np.allclose(qc, s, atol=1e-6) for s in seen):
+            continue                 # several seeds converge to the same q*: score it once
+        seen.append(qc)
         for k in (0.0, 2.0 * math.pi, -2.0 * math.pi):   # base yaw: other orientation paths
             qk = qc.copy()
             qk[2] += k
