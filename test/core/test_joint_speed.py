@@ -47,3 +47,18 @@ def test_bad_parameters_are_refused():
                {'v_max': 1.0, 'on_fraction': 1.0}, {'v_max': 1.0, 'k_v': -1.0}):
         with pytest.raises(ValueError):
             JointSpeedLimits(ARM, 8, **kw)
+
+
+def test_integral_term_accumulates_while_on_and_resets():
+    v = RobotModel().velocity_limit[ARM]
+    task = JointSpeedLimits(ARM, 8, v, k_v=40.0, k_i=400.0)
+    qd = np.zeros(8)
+    qd[ARM[0]] = 3.0                                          # above v_on on one joint
+    task.compute(0.0, np.zeros(8), qd, None)
+    level = task.compute(0.002, np.zeros(8), qd, None)
+    over = 3.0 - task.v_on[0]
+    assert task.excess[0] == pytest.approx(over * 0.002)
+    assert level.target[0] == pytest.approx(-40.0 * over - 400.0 * over * 0.002)
+    assert not task.excess[1:].any()
+    task.compute(0.004, np.zeros(8), np.zeros(8), None)      # every row off: reset
+    assert not task.excess.any()

@@ -9,7 +9,14 @@ target
 
 s5 the C2 smoothstep of tasks/joint_limits.py: inactive below v_on = ``on_fraction`` v_max,
 fully active from v_max on, and then a first-order pull of the speed back to v_on with time
-constant 1 / k_v. The rows are handed to the stack with their activations like the limit rows
+constant 1 / k_v, plus an integral term -k_i int (qd_j - sign(qd_j) v_on) dt over the time the
+row is on (reset when it goes off): k_v = 40, k_i = 400 put a double pole at -20 rad/s, the
+path level's. Why the integral: under the 0.8 model the achieved acceleration is 0.8 qdd* -
+0.2 A^-1 b, and on the light wrist joints -0.2 A^-1 b is hundreds of rad/s^2 at speed, so a
+P row (k_v = 20, sessions 3-4's first version) did not hold: Table 1 case 3 with the paper's
+gains ran arm_joint_4 at 5.2 rad/s into its limit (crossed by 0.128 rad) after t_f; with the
+PI rows no joint crossed (peak 2.7 rad/s, in-process, `ptc bench paper` measures it through
+the nodes). The rows are handed to the stack with their activations like the limit rows
 (Mansard's continuous inverse, core/level_stack.py), so the torque stays continuous.
 
 Why a separate level below the joint limits: a limit row must win over a speed row (stopping
@@ -29,7 +36,7 @@ class JointSpeedLimits(Task):
 
     name = 'joint_speed'
 
-    def __init__(self, joint_index, nv, v_max, on_fraction=0.8, k_v=20.0):
+    def __init__(self, joint_index, nv, v_max, on_fraction=0.8, k_v=40.0, k_i=400.0):
         """``v_max``: the joints' rated speeds (scalar or one per joint; the controller
         passes the URDF's, model.velocity_limit)."""
         self.index = np.asarray(joint_index, int)
@@ -37,6 +44,9 @@ class JointSpeedLimits(Task):
         if not 0.0 < on_fraction < 1.0 or np.any(v_max <= 0.0) or k_v <= 0.0:
             raise ValueError('joint speed rows: need v_max > 0, 0 < on_fraction < 1, k_v > 0')
         self.v_max, self.v_on, self.k_v = v_max, on_fraction * v_max, float(k_v)
+        self.k_i = float(k_i)
+        self.excess = np.zeros(self.index.size)   # int (qd - sign v_on) dt while a row is on
+        self._t_prev = None
         self.jacobian_t = unit_rows_t(nv, self.index)
         self._take = index_view(self.index)
         n = self.index.size
@@ -46,10 +56,17 @@ class JointSpeedLimits(Task):
     def compute(self, t, q, qd, terms):
         v = qd[self._take]
         speed = np.abs(v)
+        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), 0.05)
+        self._t_prev = t
         if not np.any(speed > self.v_on):                    # the usual tick: no row active
             self.activation.fill(0.0)
             self.target.fill(0.0)
+            self.excess.fill(0.0)
         else:
             self.activation[:] = smoothstep5((speed - self.v_on) / (self.v_max - self.v_on))
-            np.multiply(-self.k_v, v - np.sign(v) * self.v_on, out=self.target)
+            over = v - np.sign(v) * self.v_on
+            self.excess[:] = np.where(speed > self.v_on, self.excess + over * dt, 0.0)
+            np.multiply(-self.k_v, over, out=self.target)
+            if self.k_i:
+                self.target -= self.k_i * self.excess
         return Level(self.jacobian_t, self.target, activation=self.activation)

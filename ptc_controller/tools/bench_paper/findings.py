@@ -5,6 +5,7 @@ from ptc_controller.core.robot import ARM_JOINT_NAMES
 from ptc_controller.tools import sweep as sweep_mod
 from ptc_controller.tools.bench_paper.format import fnum, hold_text, mm, pct, yes
 from ptc_controller.tools.bench_paper.sweep_report import CAUSE_TEXT, cells
+from ptc_controller.tools.metrics import SPEED_LIMIT_RAD_S
 
 
 def findings(results):
@@ -69,10 +70,11 @@ def findings(results):
             dt_peak = at[3 + j] - m['t_i_s']
             when = (f'{dt_peak:.2f} s after t_i' if dt_peak >= 0 else
                     f'{-dt_peak:.2f} s before t_i, during the hold')
-            txt += (f' Peak arm speed {sp:.2f} rad/s ({ARM_JOINT_NAMES[j]}, {when}) against pi/2: at '
-                    f'the singular start (tool straight up, arm_joint_1, arm_joint_5 and '
-                    f'base_yaw parallel) the damped inverse and the released posture level let '
-                    f'the arm move fast.')
+            txt += f' Peak arm speed {sp:.2f} rad/s ({ARM_JOINT_NAMES[j]}, {when}) against pi/2'
+            txt += (': within, from the singular start (tool straight up, arm_joint_1, '
+                    'arm_joint_5 and base_yaw parallel).' if sp <= SPEED_LIMIT_RAD_S else
+                    ': over, at the singular start (tool straight up, arm_joint_1, arm_joint_5 '
+                    'and base_yaw parallel) the damped pose level lets the arm move fast.')
         out.append(txt)
     if ok('case3_pd'):
         m = cs['case3_pd']
