@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from ptc_controller.core import fast_tasks
 from ptc_controller.core.level_stack import LevelStack
 from ptc_controller.core.tasks.base import LevelReport
 
@@ -376,5 +377,6 @@ def warm_up():
     A = np.eye(n) * 2.0                    # C-contiguous, like Pinocchio's crba result
     _solve(A, np.ones(n), np.eye(n)[:, :2].copy(), np.ones(2), np.zeros(2),
            np.array([0.5, 1.0]), np.array([0, 1, 2], np.int64), np.array([1.0, 0.5]), 1e-3)
+    fast_tasks.warm_up()                   # the task kernels (make install compiles both)
     _WARM.append(time.perf_counter() - t0)
     return _WARM[0]

@@ -19,6 +19,10 @@ errors, s(t_i) = 0, and the integrator starts estimating -rho afresh for the new
 """
 import numpy as np
 
+from ptc_controller.core import fast_tasks
+
+_NO_H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
 
 def _per_coordinate(value, m, name):
     arr = np.broadcast_to(np.asarray(value, dtype=float), (m,)).copy()
@@ -40,18 +44,19 @@ class SuperTwisting:
 
     def __init__(self, m, k_fr, k1, k2, t_aw=0.0):
         self.m = int(m)
-        self.k_fr = _per_coordinate(k_fr, self.m, 'k_fr')
-        self.k1 = _per_coordinate(k1, self.m, 'k1')
-        self.k2 = _per_coordinate(k2, self.m, 'k2')
-        self.v = np.zeros(self.m)
-        self.s = np.zeros(self.m)
-        self.u = np.zeros(self.m)
-        self._sign = np.zeros(self.m)    # sign(s) held since the previous update
+        # gains and state as rows of one buffer (fast_tasks.track_stc's layout: k_fr, k1, k2,
+        # v, s, u, sign, deficit); the attributes are views of its rows
+        self._state = st = np.zeros((8, self.m))
+        st[0] = _per_coordinate(k_fr, self.m, 'k_fr')
+        st[1] = _per_coordinate(k1, self.m, 'k1')
+        st[2] = _per_coordinate(k2, self.m, 'k2')
+        self.k_fr, self.k1, self.k2, self.v, self.s, self.u = st[:6]
+        self._sign = st[6]               # sign(s) held since the previous update
         self._tmp = np.zeros(self.m)
         if not (t_aw >= 0.0):
             raise ValueError(f'anti-windup time constant must be >= 0, got {t_aw!r}')
         self._aw_rate = 0.0 if t_aw == 0.0 else 1.0 / float(t_aw)  # 0 = no anti-windup
-        self._deficit = np.zeros(self.m)
+        self._deficit = st[7]
 
     def back_calculate(self, deficit):
         """Remember u - u_achieved of this tick for the next integrator advance."""
@@ -62,6 +67,13 @@ class SuperTwisting:
         self.v.fill(0.0)
         self._sign.fill(0.0)
         self._deficit.fill(0.0)
+
+    def update_refs(self, e1, e2, refs, dt):
+        """``update`` with refs = [e^d; e^d'; e^d''] (3 x m) by one fast_tasks.track_stc call
+        (the controller's fast path; ``update`` is the reference)."""
+        fast_tasks.track_stc(e1, e2, refs, refs[:2], _NO_H, False, dt, self._aw_rate,
+                             self._state)
+        return self.u
 
     def update(self, e1, e2, e1d, e2d, ff, dt):
         """One control tick, dt after the previous one: advance v, return u (eq. 6).

@@ -14,10 +14,12 @@ h1 e_1i + h2 e_2i (a documented deviation; reason and argument in tasks/joint_pa
 """
 import numpy as np
 
+from ptc_controller.core import fast_tasks
 from ptc_controller.core.robot import PERIOD_S
 from ptc_controller.core.super_twisting import PDLike, SuperTwisting
 from ptc_controller.core.tbg import TimeBaseGenerator
 
+_NO_H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 MAX_DT = 0.05              # a longer gap (paused sim) does not wind the integrator up
 
 
@@ -45,6 +47,9 @@ class PredefinedTimeTracking:
         self.t_i = self.t_f = None
         self._t_prev = None
         self.path = None             # option: joint-path references (tasks/joint_path.py)
+        # the STC law's references and eq. 6 in one kernel call (fast_tasks.track_stc);
+        # PTC_TASKS=reference: the numpy code of ``_desired_reference``
+        self.fast = fast_tasks.fast() and isinstance(self.law, SuperTwisting)
 
     def start(self, t):
         """New TBG window [t, t + t_s]; returns t_f. Restarts the STC integrator."""
@@ -76,6 +81,25 @@ class PredefinedTimeTracking:
         t_i. The returned array is owned by the law (overwritten by the next call)."""
         if self.capture_pending:
             self.capture(t, e, e_dot)
+        if self.fast:
+            return self._desired_fast(t, e, e_dot)
+        return self._desired_reference(t, e, e_dot)
+
+    def _desired_fast(self, t, e, e_dot):
+        tbg, h = False, _NO_H
+        if self.window and self.path is not None and self.path.active:
+            self.path.fill_refs(max(t, self.t_i), self._refs)
+        elif self.window:
+            tbg, h = True, self.tbg.evaluate_scalar(max(t, self.t_i))
+        dt = PERIOD_S if self._t_prev is None else min(max(t - self._t_prev, 0.0), MAX_DT)
+        self._t_prev = t
+        law = self.law
+        fast_tasks.track_stc(e, e_dot, self._refs, self._initial, h, tbg, dt, law._aw_rate,
+                             law._state)
+        self.u = law.u
+        return self.u
+
+    def _desired_reference(self, t, e, e_dot):
         if self.window and self.path is not None and self.path.active:
             self.path.fill(max(t, self.t_i), self.e1d, self.e2d, self.ff)
         elif self.window:

@@ -71,6 +71,7 @@ continuous cover, nominal).
 import numpy as np
 import pinocchio as pin
 
+from ptc_controller.core import fast_tasks
 from ptc_controller.core.model import ModelTerms
 from ptc_controller.core.tasks.base import Level, Task, unit_rows_t
 from ptc_controller.core.tasks.pose import PoseTask
@@ -99,8 +100,10 @@ class JointTBGReference:
     def __init__(self, n, t_s, r=5):
         self.tbg = TimeBaseGenerator(t_s, r=r)
         self.n = n
-        self.q_star, self.dq, self.qd_i, self.delta = (np.zeros(n) for _ in range(4))
-        self.q, self.qd, self.qdd = np.zeros(n), np.zeros(n), np.zeros(n)
+        # rows of one buffer (fast_tasks.joint_ref's layout); PTC_TASKS=reference: numpy
+        self._buf = np.zeros((7, n))
+        self.q_star, self.dq, self.qd_i, self.delta, self.q, self.qd, self.qdd = self._buf
+        self.fast = fast_tasks.fast()
         self.active = False
         self._t = None               # time of the last evaluate (cache)
 
@@ -131,6 +134,12 @@ class JointTBGReference:
             self.q[:] = self.q_star
             self.qd.fill(0.0)
             self.qdd.fill(0.0)
+            return self
+        if self.fast:
+            tbg = self.tbg
+            t = max(t, tbg.t_i)
+            fast_tasks.joint_ref(self._buf, *tbg.evaluate_scalar(t), (t - tbg.t_i) / tbg.t_s,
+                                 tbg.t_s)
             return self
         h1, h2, h1d, h2d, h1dd, h2dd = self.tbg.evaluate_scalar(max(t, self.tbg.t_i))
         np.multiply(h1, self.dq, out=self.q)
@@ -174,6 +183,7 @@ class JointPathPosture(Task):
         self.kp, self.kd = float(kp), float(kd)
         self.jacobian_t = unit_rows_t(nv, range(nv))
         self._empty = Level(unit_rows_t(nv, ()), np.zeros(0))
+        self.fast = fast_tasks.fast()    # the target by fast_tasks.path_target
 
     def capture(self, q):
         self.integral.fill(0.0)
@@ -200,6 +210,16 @@ class JointPathPosture(Task):
         held = self.held_while is not None and self.held_while.active
         if report is not None and not held:
             weight = posture_weight(report.min_eigenvalue, self.eps)
+        if self.fast and ref.fast:
+            dt = 0.0
+            if self.ki:
+                dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), MAX_DT)
+                self._t_prev = t
+            target = np.empty(self.integral.shape[0])   # a Level may be kept: a new array
+            fast_tasks.path_target(ref._buf, np.asarray(q, dtype=float),
+                                   np.asarray(qd, dtype=float), self.kp, self.kd, self.ki, dt,
+                                   INTEGRAL_LIMIT, self.integral, target)
+            return Level(self.jacobian_t, target, weight=weight)
         target = ref.target(q, qd, self.kp, self.kd)
         if self.ki:
             self._integrate(t, q)
@@ -247,6 +267,26 @@ class JointPathPoseReference:
     @property
     def active(self):
         return self.enabled and self.reference.active
+
+    def fill_refs(self, t, refs):
+        """``fill`` into the rows of refs (3 x 6): one forward kinematics (placements,
+        velocities, qdd = 0 accelerations), the joint Jacobians from its placements, and the
+        pose task's kernel (fast_tasks.pose_update) on the frame's terms."""
+        if not self._pose.fast:
+            return self.fill(t, *refs)
+        ref = self.reference.evaluate(t)
+        mod, data, fid = self.model.model, self.data, self.model.ee_frame_id
+        pin.forwardKinematics(mod, data, ref.q, ref.qd, self._zero)
+        pin.computeJointJacobians(mod, data)
+        pl = pin.updateFramePlacement(mod, data, fid)
+        rp = self._pose
+        rp.goal_position[:] = self.pose.goal_position
+        if rp.goal_quaternion is not self.pose.goal_quaternion:
+            rp.goal_quaternion = self.pose.goal_quaternion
+        rp.update_from(pl.rotation, pl.translation, pin.getFrameJacobian(mod, data, fid, _LWA),
+                       pin.getFrameClassicalAcceleration(mod, data, fid, _LWA).vector, ref.qd)
+        self._t_i = self.reference.tbg.t_i
+        fast_tasks.path_refs(rp._buf, ref.qdd, refs)
 
     def fill(self, t, e1d, e2d, ff):
         """Write e(q_ref(t)), its rate and acceleration into e1d, e2d, ff."""

@@ -40,6 +40,7 @@ the same quantity from its Cholesky factor without forming A^-1).
 """
 import numpy as np
 
+from ptc_controller.core import fast_tasks
 from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
 from ptc_controller.core.tasks.base import Level, Task
 
@@ -56,6 +57,9 @@ def task_drift(J, Jdot_qd, A, b):
     return Jdot_qd - J @ np.linalg.solve(L.T, np.linalg.solve(L, b))
 
 
+_NO_HINT = (0.0, 0.0, 0.0, 0.0)
+
+
 class PoseTask(Task):
     """Eq. 30-32 for one goal; ``update(terms, qd)`` fills e, e_dot, J (6 x n), Jdot_qd (6,).
 
@@ -64,6 +68,10 @@ class PoseTask(Task):
     overwritten by every update. As a task (``compute``) its level asks e_r'' = u_r, u_r given
     by ``law.desired(t, e, e_dot)``; ``law.realised(achieved)`` gets back the task
     acceleration the hierarchy's torque achieves in the model (anti-windup).
+
+    ``update`` runs fast_tasks.pose_update (one numba call, the default) or the reference
+    code below (PTC_TASKS=reference, decided at construction): e, e_dot, Jdot_qd and J are
+    views of one buffer either way.
     """
 
     name = 'pose'
@@ -72,18 +80,33 @@ class PoseTask(Task):
     def __init__(self, nv, law=None):
         self.nv = nv
         self.law = law
-        self.e = np.zeros(6)
-        self.e_dot = np.zeros(6)
-        self.J = np.zeros((6, nv))
-        self.Jdot_qd = np.zeros(6)
+        ft = fast_tasks
+        self._buf = buf = np.zeros(ft.J0 + 6 * nv)
+        self.e = buf[ft.E0:ft.E0 + 6]
+        self.e_dot = buf[ft.ED0:ft.ED0 + 6]
+        self.Jdot_qd = buf[ft.JD0:ft.JD0 + 6]
+        self.J = buf[ft.J0:].reshape(6, nv)
+        self.fast = ft.fast()
+        if self.fast:
+            ft.warm_up()                     # compile or load the kernels, not in a tick
         self.quaternion = (1.0, 0.0, 0.0, 0.0)  # current EE orientation (w, x, y, z), w >= 0
-        self.goal_position = np.zeros(3)
+        self._goal = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])   # p_d, Q_d (the kernel's)
+        self.goal_position = self._goal[:3]
         self.goal_quaternion = (1.0, 0.0, 0.0, 0.0)
         self.demotion = None     # beyond the paper: the goal-aware reach's singular phase,
         #                          tasks/joint_path.py (PathDemotion, DirectionDemotion)
         self.relative = (1.0, 0.0, 0.0, 0.0)  # Q_e = Q_d* (x) Q of the last update
         self.sign_hint = None    # callable () -> a Q_e to stay on the side of, or None:
         #                          eta >= 0 (module docstring, "Cover"; tasks/joint_path.py)
+
+    @property
+    def goal_quaternion(self):
+        return self._goal_quaternion
+
+    @goal_quaternion.setter
+    def goal_quaternion(self, quat):
+        self._goal_quaternion = quat
+        self._goal[3:] = quat
 
     def set_goal(self, position, quat_wxyz):
         position = np.asarray(position, dtype=float).reshape(3)
@@ -113,6 +136,24 @@ class PoseTask(Task):
 
     def update(self, terms, qd):
         """e_r, e_r', J_r and J_r' qd (eq. 30-32) for the model terms and qd; returns self."""
+        if self.fast:
+            return self.update_from(terms.ee_rotation, terms.ee_position, terms.J,
+                                    terms.Jdot_qd, qd)
+        return self.update_reference(terms, qd)
+
+    def update_from(self, R, p, J, Jdot_qd, qd):
+        """``update`` by fast_tasks.pose_update on the model terms given one by one."""
+        hint = None if self.sign_hint is None else self.sign_hint()
+        buf = self._buf
+        fast_tasks.pose_update(R, p, J, Jdot_qd, np.asarray(qd, dtype=float), self._goal,
+                               _NO_HINT if hint is None else hint, hint is not None, buf)
+        w, x, y, z, eta, ex, ey, ez = buf[fast_tasks.QC0:fast_tasks.J0].tolist()
+        self.quaternion = (w, x, y, z)
+        self.relative = (eta, ex, ey, ez)
+        return self
+
+    def update_reference(self, terms, qd):
+        """``update``: the reference (Python floats and numpy)."""
         # The 3-vectors and 3x3 products are done on Python floats (a numpy call on a
         # 3-vector costs more than its arithmetic); numpy only for the 3 x n Jacobian rows.
         rows = terms.ee_rotation.tolist()
