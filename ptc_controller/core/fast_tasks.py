@@ -13,7 +13,12 @@ relative, test/core/test_fast_tasks.py):
                     anti-windup, in one call;
   ``joint_ref``     tasks/joint_path.JointTBGReference.evaluate (q_ref, qd_ref, qdd_ref of
                     the joint TBG path, the via bump);
-  ``path_target``   tasks/joint_path.JointPathPosture's target with its clamped integral.
+  ``path_target``   tasks/joint_path.JointPathPosture's target with its clamped integral;
+  ``path_refs``     the end of JointPathPoseReference.fill (e^d, e^d', e^d'' of the path);
+  ``limits_update`` tasks/joint_limits.JointLimits.update (activations, targets, the 'pid'
+                    integral: ``limit_integrate``);
+  ``realised``      PoseTask.observe's anti-windup input (the achieved e'' of the level,
+                    rotated back by DirectionDemotion's U, u - achieved).
 
 Selection: ``impl()`` reads PTC_TASKS ('fast', the default when numba imports, or
 'reference': every object then runs the numpy / float code it ran before). Each object
@@ -247,6 +252,16 @@ def warm_up():
     path_target(buf, np.zeros(nv), np.zeros(nv), 1.0, 1.0, 1.0, 0.002, 0.05, np.zeros(nv),
                 np.zeros(nv))
     path_refs(out, buf[QDDR], np.zeros((3, 6)))
+    idx = np.arange(3, 8)
+    limit_integrate(np.zeros(nv), idx, np.zeros(10), np.zeros(5), np.zeros(5), np.ones(5),
+                    np.zeros(5), np.zeros(5), 0.002, 1.0, 1.0, 1.0)
+    limits_update(np.zeros(nv), np.zeros(nv), idx, np.zeros((3, 5)), np.zeros(10),
+                  np.zeros(5), np.zeros(5), np.zeros(5), False, True, 0.002, 1.0, 1.0, 1.0,
+                  1.0, 1.0)
+    X = np.zeros((nv, 20))
+    for U in (np.eye(6), np.asfortranarray(np.eye(6))):   # numpy's eigh gives F order
+        realised(np.zeros(nv), X[:, 3:9], np.zeros(20)[3:9], U, True, np.zeros(6),
+                 np.zeros(6), np.zeros(6))
     _WARM.append(time.perf_counter() - t0)
     return _WARM[0]
 
@@ -263,3 +278,96 @@ def path_refs(pose_buf, qdd, refs):
         for c in range(nv):
             s += pose_buf[J0 + i * nv + c] * qdd[c]
         refs[2, i] = s + pose_buf[JD0 + i]
+
+
+@njit(cache=True)
+def limit_integrate(q, idx, side, act, q_lo, q_hi, v, target, dt, ki, leak, v_max):
+    """tasks/joint_limits.JointLimits._integrate ('pid'): v_j' = -k_i a_j (q_j - q~_j), the
+    leak while inactive, the outward-only clamp, target += v where a_j > 0."""
+    for j in range(idx.shape[0]):
+        a = act[j]
+        up = side[2 * j + 1] > 0.0
+        lo = side[2 * j] > 0.0
+        edge = q_hi[j] if up else q_lo[j]
+        x = v[j] - dt * ki * a * (q[idx[j]] - edge)
+        x = x - dt * leak * (1.0 if a <= 0.0 else 0.0) * x
+        if up:
+            x = min(max(x, -v_max), 0.0)
+        if lo:
+            x = min(max(x, 0.0), v_max)
+        v[j] = x
+        target[j] += x if a > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _smoothstep5(s):
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+@njit(cache=True)
+def limits_update(q, qd, idx, lim, side, act, target, v, any_active, pid, dt, kp, kd, ki,
+                  leak, v_max):
+    """tasks/joint_limits.JointLimits.update (``_update_pd``, then ``_integrate`` in 'pid'
+    mode while a row is active or an integral is non-zero); lim = [q~_lo; q~_hi; ramp].
+    Returns any_active."""
+    n = idx.shape[0]
+    inside = True
+    for j in range(n):
+        x = q[idx[j]]
+        if not (lim[0, j] <= x and x <= lim[1, j]):
+            inside = False
+            break
+    if inside:
+        if any_active:
+            side[:] = 0.0
+            act[:] = 0.0
+            target[:] = 0.0
+            any_active = False
+    else:
+        any_active = True
+        for j in range(n):
+            x = q[idx[j]]
+            a_lo = _smoothstep5((lim[0, j] - x) / lim[2, j])
+            a_hi = _smoothstep5((x - lim[1, j]) / lim[2, j])
+            side[2 * j] = a_lo
+            side[2 * j + 1] = a_hi
+            act[j] = max(a_lo, a_hi)
+            edge = lim[1, j] if a_hi > 0.0 else lim[0, j]
+            target[j] = -kp * (x - edge)
+            target[j] -= kd * qd[idx[j]]
+    if pid:
+        live = any_active
+        for j in range(n):
+            if v[j] != 0.0:
+                live = True
+        if live:
+            limit_integrate(q, idx, side, act, lim[0], lim[1], v, target, dt, ki, leak,
+                            v_max)
+    return any_active
+
+
+@njit(cache=True)
+def realised(z, mt, mu, U, rotated, u, deficit, law_deficit):
+    """PoseTask.observe's anti-windup input: achieved = z M^T + mu (LevelReport.achieved),
+    rotated back by U (DirectionDemotion.to_task) if ``rotated``; deficit = u - achieved
+    (PredefinedTimeTracking.realised), copied into the law's (back_calculate)."""
+    m = mt.shape[1]
+    ach = np.empty(m)
+    for k in range(m):
+        s = 0.0
+        for i in range(z.shape[0]):
+            s += z[i] * mt[i, k]
+        ach[k] = s + mu[k]
+    if rotated:
+        out = np.empty(m)
+        for i in range(m):
+            s = 0.0
+            for k in range(m):
+                s += U[i, k] * ach[k]
+            out[i] = s
+        ach = out
+    for k in range(m):
+        d = u[k] - ach[k]
+        deficit[k] = d
+        law_deficit[k] = d

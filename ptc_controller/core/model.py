@@ -101,7 +101,7 @@ class RobotModel:
         if self._symmetrize:
             A = self._full(A)
         b = pin.nonLinearEffects(model, data, q, qd)
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data)     # from the placements above (same values)
         placement = pin.updateFramePlacement(model, data, fid)
         return ModelTerms(A, b, placement.translation.copy(), placement.rotation,
                           pin.getFrameJacobian(model, data, fid, _LWA),

@@ -49,6 +49,7 @@ from 0.52 rad (PD) to 0.17 rad). The integral advances by the time between ``com
 """
 import numpy as np
 
+from ptc_controller.core import fast_tasks
 from ptc_controller.core.tasks.base import (Level, Task, index_view, smoothstep5,
                                             smoothstep5_scalar, unit_rows_t)
 
@@ -105,6 +106,9 @@ class JointLimits(Task):
         self.mode, self.ki, self.leak, self.v_max = mode, float(ki), 1.0 / leak_s, float(v_max)
         self.v = np.zeros(n)         # the integral terms ('pid')
         self._t_prev = None
+        self.fast = fast_tasks.fast()    # _integrate by fast_tasks.limit_integrate
+        self._idx = self.index.astype(np.int64)
+        self._lim = np.array([self.q_lo, self.q_hi, self.ramp])
 
     def compute(self, t, q, qd, terms):
         """The joint-limit level of eq. 27-29: rows e_j^T, targets qdd_j*, activations a_j."""
@@ -119,6 +123,12 @@ class JointLimits(Task):
     def update(self, q, qd, dt=0.002):
         """Activations and targets for the state (q, qd) ('pid': the integral advances by
         dt); returns self."""
+        if self.fast:
+            self.any_active = fast_tasks.limits_update(
+                np.asarray(q, dtype=float), np.asarray(qd, dtype=float), self._idx, self._lim,
+                self.side_activation, self.activation, self.target, self.v, self.any_active,
+                self.mode == 'pid', dt, self.kp, self.kd, self.ki, self.leak, self.v_max)
+            return self
         self._update_pd(q, qd)
         if self.mode == 'pid' and (self.any_active or self.v.any()):
             self._integrate(q, dt)
@@ -126,6 +136,12 @@ class JointLimits(Task):
 
     def _integrate(self, q, dt):
         """'pid': v_j' = -k_i a_j (q_j - q~_j), leak while inactive, outward-only clamp."""
+        if self.fast:
+            fast_tasks.limit_integrate(np.asarray(q, dtype=float), self._idx,
+                                       self.side_activation, self.activation, self.q_lo,
+                                       self.q_hi, self.v, self.target, dt, self.ki, self.leak,
+                                       self.v_max)
+            return
         a = self.activation
         upper = self.side_activation[1::2] > 0.0
         lower = self.side_activation[0::2] > 0.0

@@ -42,14 +42,20 @@ class JointSpeedLimits(Task):
         n = self.index.size
         self.activation = np.zeros(n)
         self.target = np.zeros(n)
+        self._v_on = self.v_on.tolist()
+        self._zero = True            # activation and target are all zero
 
     def compute(self, t, q, qd, terms):
         v = qd[self._take]
-        speed = np.abs(v)
-        if not np.any(speed > self.v_on):                    # the usual tick: no row active
-            self.activation.fill(0.0)
-            self.target.fill(0.0)
+        # the usual tick, no row active: a float test, and the rows stay zero
+        if not any(abs(x) > on for x, on in zip(v.tolist(), self._v_on)):
+            if not self._zero:
+                self.activation.fill(0.0)
+                self.target.fill(0.0)
+                self._zero = True
         else:
+            self._zero = False
+            speed = np.abs(v)
             self.activation[:] = smoothstep5((speed - self.v_on) / (self.v_max - self.v_on))
             np.multiply(-self.k_v, v - np.sign(v) * self.v_on, out=self.target)
         return Level(self.jacobian_t, self.target, activation=self.activation)

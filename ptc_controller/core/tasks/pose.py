@@ -58,6 +58,7 @@ def task_drift(J, Jdot_qd, A, b):
 
 
 _NO_HINT = (0.0, 0.0, 0.0, 0.0)
+_EYE6 = np.eye(6)
 
 
 class PoseTask(Task):
@@ -128,6 +129,14 @@ class PoseTask(Task):
 
     def observe(self, report):
         self.report = report
+        if self.fast and getattr(self.law, 'fast', False) and report._z is not None:
+            # one kernel: achieved, rotated back (DirectionDemotion.to_task), u - achieved
+            U = getattr(self.demotion, 'U', None)
+            law = self.law
+            fast_tasks.realised(report._z, report._mt, report._mu,
+                                _EYE6 if U is None else U, U is not None, law.u,
+                                law._deficit, law.law._deficit)
+            return
         if self.law is not None:
             achieved = report.achieved()
             if self.demotion is not None:       # its rows may be a rotation of e_r's
