@@ -161,7 +161,7 @@ def controller_section(args, res, trajs):
     with_tsid = not args.no_tsid and tsid_available()
     if not with_tsid:
         res['notes'].append('TSID not measured (not installed or --no-tsid; `make tsid`).')
-    print(f'bench perf: controller steps (stc, pd{", TSID" if with_tsid else ""}), '
+    print(f'bench perf: controller steps (stc, pd, goal-aware{", TSID" if with_tsid else ""}), '
           f'>= {args.ticks} ticks each', flush=True)
     before = None
     if args.before_rev:
@@ -173,7 +173,7 @@ def controller_section(args, res, trajs):
     res['controller_step'], kept = bench_controller(trajs, args.ticks, with_tsid,
                                                     keep_results=6000, before=before)
     print('bench perf: controller steps with cold caches', flush=True)
-    res['controller_step_cold'] = bench_controller_cold(trajs, 2000, with_tsid)
+    res['controller_step_cold'] = bench_controller_cold(trajs, 2000, with_tsid, before=before)
     with ros_context('ptc_bench_perf_diag') as node:
         res['diagnostics'] = bench_diagnostics(node, kept, trajs[0]['gains'].t_s)
         res['diagnostics_rclpy'] = bench_diagnostics(node, kept, trajs[0]['gains'].t_s,

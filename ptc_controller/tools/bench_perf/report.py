@@ -15,6 +15,10 @@ TARGETS = {
 }
 
 
+# the controllers of section 1 (steps.VARIANTS; *_before: --before-rev's)
+STEP_NAMES = ('goal', 'stc', 'pd', 'goal_before', 'stc_before', 'pd_before')
+
+
 def evaluate_targets(res):
     """{target: {target, measured, met}} for the issue's targets."""
     out = {}
@@ -27,6 +31,14 @@ def evaluate_targets(res):
             measured=p99, tsid_p99=tsid.get('p99'),
             met=bool(p99 <= TARGETS['controller_step_p99_us']
                      and (tsid.get('p99') is None or p99 < tsid['p99'])))
+    if 'goal' in cs:   # the node's default reach (issue 18: median below TSID's, p99 <= 150)
+        w = cs['goal']['wall_us']
+        tsid = cs.get('tsid', {}).get('wall_us', {})
+        out['goal_aware_step_us'] = dict(
+            target=f"median below TSID's, p99 <= {TARGETS['controller_step_p99_us']:.0f} us",
+            measured=w['median'], p99=w['p99'], tsid_median=tsid.get('median'),
+            met=bool(w['p99'] <= TARGETS['controller_step_p99_us']
+                     and (tsid.get('median') is None or w['median'] < tsid['median'])))
     for key, suffix in (('realtime', ''), ('realtime_rt', ' (--rt-priority 50)')):
         rt = res.get(key)
         if not rt:
@@ -73,6 +85,19 @@ def _get(d, path):
 
 
 HEADLINES = [
+    ('controller step goal-aware (the default reach), median [us]',
+     'controller_step.goal.wall_us.median'),
+    ('controller step goal-aware, p99 [us]', 'controller_step.goal.wall_us.p99'),
+    ('controller step goal-aware at --before-rev, median [us]',
+     'controller_step.goal_before.wall_us.median'),
+    ('controller step goal-aware at --before-rev, p99 [us]',
+     'controller_step.goal_before.wall_us.p99'),
+    ('goal-aware / TSID, median', 'controller_step.ratio_to_tsid.goal.median'),
+    ('goal-aware / TSID, p99', 'controller_step.ratio_to_tsid.goal.p99'),
+    ('goal-aware step, cold caches, median [us]', 'controller_step_cold.goal.wall_us.median'),
+    ('goal-aware step, cold caches, p99 [us]', 'controller_step_cold.goal.wall_us.p99'),
+    ('goal-aware step at --before-rev, cold caches, median [us]',
+     'controller_step_cold.goal_before.wall_us.median'),
     ('controller step stc, median [us]', 'controller_step.stc.wall_us.median'),
     ('controller step stc, p99 [us]', 'controller_step.stc.wall_us.p99'),
     ('controller step stc, max [us]', 'controller_step.stc.wall_us.max'),
@@ -88,7 +113,10 @@ HEADLINES = [
     ('stc / TSID, p99', 'controller_step.ratio_to_tsid.stc.p99'),
     ('stc step CPU time, median [us]', 'controller_step.stc.cpu_us.median'),
     ('stc step, cold caches, median [us]', 'controller_step_cold.stc.wall_us.median'),
+    ('stc step at --before-rev, cold caches, median [us]',
+     'controller_step_cold.stc_before.wall_us.median'),
     ('TSID step, cold caches, median [us]', 'controller_step_cold.tsid.wall_us.median'),
+    ('TSID step, cold caches, p99 [us]', 'controller_step_cold.tsid.wall_us.p99'),
     ('stc step CPU time, p99 [us]', 'controller_step.stc.cpu_us.p99'),
     ('diagnostics build, median [us]', 'diagnostics.build_us.median'),
     ('diagnostics publish, median [us]', 'diagnostics.publish_us.median'),
@@ -158,7 +186,7 @@ def write_report(res, path, baseline=None):
         lines += ['', '## Controller step (wall time per call, us)', '',
                   '| controller | case | median | p99 | max | CPU median | CPU p99 |',
                   '|---|---|---|---|---|---|---|']
-        for name in ('stc', 'pd', 'stc_before', 'pd_before', 'tsid'):
+        for name in STEP_NAMES + ('tsid',):
             if name not in cs:
                 continue
             e = cs[name]
@@ -169,7 +197,7 @@ def write_report(res, path, baseline=None):
                              f"{_fmt(w['max'])} | {_fmt(c['median'])} | {_fmt(c['p99'])} |")
         lines += ['', 'Parts (from StepResult.timings, us):', '',
                   '| controller | part | median | p99 | max |', '|---|---|---|---|---|']
-        for name in ('stc', 'pd', 'stc_before', 'pd_before'):
+        for name in STEP_NAMES:
             if name not in cs:
                 continue
             for part, v in cs[name]['parts_us'].items():
@@ -180,7 +208,7 @@ def write_report(res, path, baseline=None):
             lines += ['', f"Cold caches (a {cold['sweep_mb']} MB sweep before each step, as "
                       'in a node between ticks), us:', '',
                       '| controller | median | p99 | max |', '|---|---|---|---|']
-            for name in ('stc', 'pd', 'tsid'):
+            for name in STEP_NAMES + ('tsid',):
                 if name in cold:
                     w = cold[name]['wall_us']
                     lines.append(f"| {name} | {_fmt(w['median'])} | {_fmt(w['p99'])} | "

@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from ptc_controller.core import cases
-from ptc_controller.core.controller import PredefinedTimeController
 from ptc_controller.core.gains import load_gains
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import ACTUATOR_NAMES, JOINT_NAMES, PERIOD_S
@@ -70,23 +69,39 @@ def _before_module(before, name):
         return importlib.import_module(f'{before.__name__}.{name}')
 
 
+# the controllers stepped: name -> (kind, reach). 'goal': the node's default, the goal-aware
+# reach (its defaults: singular_phase='demote_direction', speed rows) with a plan from
+# plan_goal at the trajectory's start state (computed once per revision and case)
+VARIANTS = {'stc': ('stc', 'paper'), 'pd': ('pd', 'paper'), 'goal': ('stc', 'goal_aware')}
+KINDS = ('stc', 'pd', 'goal')
+_PLANS = {}
+
+
+def _controller(ctl_mod, model_mod, traj, name, tag):
+    kind, reach = VARIANTS[name]
+    goal_p, goal_q = cases.goal()
+    c = ctl_mod.PredefinedTimeController(model_mod.RobotModel(inertia_scale=traj['model_scale']),
+                                         traj['gains'], kind=kind, reach=reach)
+    plan = None
+    if reach == 'goal_aware':
+        key = (tag, traj['case'])
+        if key not in _PLANS:
+            _PLANS[key] = c.plan_goal(goal_p, goal_q, np.asarray(traj['q'][0], float),
+                                      np.asarray(traj['qd'][0], float))
+        plan = _PLANS[key]
+    c.set_goal(float(traj['t'][0]), goal_p, goal_q, goal_configuration=plan)
+    return c
+
+
 def _new_controllers(traj, kinds, with_tsid, before=None):
+    from ptc_controller.core import controller, model
     goal_p, goal_q = cases.goal()
     t0 = float(traj['t'][0])
-    ctls = {}
-    for kind in kinds:
-        c = PredefinedTimeController(RobotModel(inertia_scale=traj['model_scale']),
-                                     traj['gains'], kind=kind)
-        c.set_goal(t0, goal_p, goal_q)
-        ctls[kind] = c
+    ctls = {name: _controller(controller, model, traj, name, 'now') for name in kinds}
     if before is not None:
         old_ctl, old_model = (_before_module(before, name) for name in ('controller', 'model'))
-        for kind in kinds:
-            c = old_ctl.PredefinedTimeController(
-                old_model.RobotModel(inertia_scale=traj['model_scale']), traj['gains'],
-                kind=kind)
-            c.set_goal(t0, goal_p, goal_q)
-            ctls[kind + '_before'] = c
+        for name in kinds:
+            ctls[name + '_before'] = _controller(old_ctl, old_model, traj, name, 'before')
     if with_tsid:
         ts = TsidReach(trajectory='minjerk', t_s=traj['gains'].t_s, dt=PERIOD_S)
         ts.set_goal(t0, goal_p, goal_q)
@@ -110,8 +125,8 @@ def bench_controller(trajs, min_ticks=10_000, with_tsid=True, keep_results=0, bl
     """Replay the trajectories through stc, pd (and TSID), interleaved in blocks of
     ``block`` ticks (each controller runs a block of consecutive states with its caches
     warm, then the next one: all see the same machine load within a fraction of a second)."""
-    kinds = ('stc', 'pd')
-    names = kinds + (('stc_before', 'pd_before') if before is not None else ()) + \
+    kinds = KINDS
+    names = kinds + (tuple(k + '_before' for k in kinds) if before is not None else ()) + \
         (('tsid',) if with_tsid else ())
     wall = {k: {tr['case']: [] for tr in trajs} for k in names}
     cpu = {k: {tr['case']: [] for tr in trajs} for k in names}
@@ -181,19 +196,20 @@ def _step_summaries(names, kinds, wall, cpu, parts, with_tsid, before):
     return out
 
 
-def bench_controller_cold(trajs, ticks=3000, with_tsid=True, sweep_mb=32):
+def bench_controller_cold(trajs, ticks=3000, with_tsid=True, sweep_mb=32, before=None):
     """The same replay with the CPU caches evicted before every step (a ``sweep_mb`` MB
     array is read between steps): what a 500 Hz node sees when other processes ran in the
     2 ms between its ticks. Every ``stride``-th state, each controller stepped cold."""
-    kinds = ('stc', 'pd')
-    names = kinds + (('tsid',) if with_tsid else ())
+    kinds = KINDS
+    names = kinds + (tuple(k + '_before' for k in kinds) if before is not None else ()) + \
+        (('tsid',) if with_tsid else ())
     per_pass = sum(len(tr['t']) for tr in trajs)
     stride = max(1, per_pass // max(ticks, 1))
     sweep = np.ones(int(sweep_mb * 2 ** 20 / 8))
     wall = {k: [] for k in names}
     pc = time.perf_counter_ns
     for tr in trajs:
-        ctls = _new_controllers(tr, kinds, with_tsid)
+        ctls = _new_controllers(tr, kinds, with_tsid, before)
         for k, (t, q, qd) in enumerate(zip(tr['t'], tr['q'], tr['qd'])):
             t = float(t)
             for name in names:
@@ -208,6 +224,10 @@ def bench_controller_cold(trajs, ticks=3000, with_tsid=True, sweep_mb=32):
     if with_tsid:
         out['ratio_to_tsid'] = {k: {m: ratio(out[k]['wall_us'][m], out['tsid']['wall_us'][m])
                                     for m in ('median', 'p99')} for k in kinds}
+    if before is not None:
+        out['speedup_over_before'] = {
+            k: {m: ratio(out[k + '_before']['wall_us'][m], out[k]['wall_us'][m])
+                for m in ('median', 'p99')} for k in kinds}
     out['sweep_mb'] = sweep_mb
     return out
 
