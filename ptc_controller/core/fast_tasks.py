@@ -54,14 +54,8 @@ E0, ED0, JD0, QC0, REL0, J0 = 0, 6, 12, 18, 22, 26
 
 
 @njit(cache=True)
-def pose_update(R, p, J, Jdq, qd, goal, hint, use_hint, out):
-    """PoseTask.update into ``out`` (layout above); goal = (p_d (3), Q_d (4)), hint = a Q_e
-    to stay on the side of (``use_hint``)."""
-    nv = J.shape[1]
-    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
-    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
-    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
-    # quaternion_from_matrix (Shepperd), w >= 0
+def _shepperd(r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """rotations.quaternion_from_matrix (Shepperd's method), w >= 0."""
     tr = r00 + r11 + r22
     if tr >= r00 and tr >= r11 and tr >= r22:
         w = 0.5 * (1.0 + tr) ** 0.5
@@ -81,8 +75,13 @@ def pose_update(R, p, J, Jdq, qd, goal, hint, use_hint, out):
         w, x, y = (r10 - r01) * f, (r02 + r20) * f, (r12 + r21) * f
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
-    out[QC0], out[QC0 + 1], out[QC0 + 2], out[QC0 + 3] = w, x, y, z
-    # relative_quaternion (the corrected eq. 31), eta >= 0, then the hint's cover
+    return w, x, y, z
+
+
+@njit(cache=True)
+def _relative(w, x, y, z, goal, hint, use_hint):
+    """rotations.relative_quaternion (the corrected eq. 31), eta >= 0, then the cover nearest
+    the hint (PoseTask "Cover")."""
     wd, xd, yd, zd = goal[3], goal[4], goal[5], goal[6]
     eta = wd * w + xd * x + yd * y + zd * z
     ex = wd * x - w * xd - (yd * z - zd * y)
@@ -92,6 +91,20 @@ def pose_update(R, p, J, Jdq, qd, goal, hint, use_hint, out):
         eta, ex, ey, ez = -eta, -ex, -ey, -ez
     if use_hint and eta * hint[0] + ex * hint[1] + ey * hint[2] + ez * hint[3] < 0:
         eta, ex, ey, ez = -eta, -ex, -ey, -ez
+    return eta, ex, ey, ez
+
+
+@njit(cache=True)
+def pose_update(R, p, J, Jdq, qd, goal, hint, use_hint, out):
+    """PoseTask.update into ``out`` (layout above); goal = (p_d (3), Q_d (4)), hint = a Q_e
+    to stay on the side of (``use_hint``)."""
+    nv = J.shape[1]
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    w, x, y, z = _shepperd(r00, r01, r02, r10, r11, r12, r20, r21, r22)
+    out[QC0], out[QC0 + 1], out[QC0 + 2], out[QC0 + 3] = w, x, y, z
+    eta, ex, ey, ez = _relative(w, x, y, z, goal, hint, use_hint)
     out[REL0], out[REL0 + 1], out[REL0 + 2], out[REL0 + 3] = eta, ex, ey, ez
     h, hx, hy, hz = 0.5 * eta, 0.5 * ex, 0.5 * ey, 0.5 * ez
     e00, e01, e02 = h, -hz, hy

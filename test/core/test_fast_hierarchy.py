@@ -4,6 +4,7 @@ smallest eigenvalues and damped flags, the number of strict solves; on seeded st
 include joint-limit rows in transition (0 < a < 1), damped (near-singular) pose levels, the
 posture / path level released (weight in (0, 1)) and weights in (0, 1) on the other levels;
 both reaches and both kinds."""
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -61,12 +62,23 @@ def _states(model, gains, seed, n, block=60):
 
 
 def _pair(model, gains, reach, kind):
+    """(fast, reference): the compiled stack and task kernels (core/fast_tasks.py, the
+    default) against the numpy stack and the reference task code (PTC_TASKS=reference)."""
     ctls = []
-    for impl in ('fast', 'reference'):
-        c = PredefinedTimeController(model, gains, kind=kind, reach=reach)
-        c.stack = new_stack(model.nv, gains.damping_threshold, impl=impl)
-        ctls.append(c)
+    saved = os.environ.get('PTC_TASKS')
+    try:
+        for impl in ('fast', 'reference'):
+            os.environ['PTC_TASKS'] = impl
+            c = PredefinedTimeController(model, gains, kind=kind, reach=reach)
+            c.stack = new_stack(model.nv, gains.damping_threshold, impl=impl)
+            ctls.append(c)
+    finally:
+        if saved is None:
+            os.environ.pop('PTC_TASKS', None)
+        else:
+            os.environ['PTC_TASKS'] = saved
     assert isinstance(ctls[0].stack, FastLevelStack) and type(ctls[1].stack) is LevelStack
+    assert ctls[0].pose.fast and not ctls[1].pose.fast
     return ctls
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ptc_controller.core import cases
+from ptc_controller.core import cases, controller, model
 from ptc_controller.core.gains import load_gains
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import ACTUATOR_NAMES, JOINT_NAMES, PERIOD_S
@@ -94,7 +94,6 @@ def _controller(ctl_mod, model_mod, traj, name, tag):
 
 
 def _new_controllers(traj, kinds, with_tsid, before=None):
-    from ptc_controller.core import controller, model
     goal_p, goal_q = cases.goal()
     t0 = float(traj['t'][0])
     ctls = {name: _controller(controller, model, traj, name, 'now') for name in kinds}
