@@ -52,17 +52,23 @@ class JointSpeedLimits(Task):
         n = self.index.size
         self.activation = np.zeros(n)
         self.target = np.zeros(n)
+        self._v_on = self.v_on.tolist()
+        self._zero = True            # activation, target and excess are all zero
 
     def compute(self, t, q, qd, terms):
         v = qd[self._take]
-        speed = np.abs(v)
         dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), 0.05)
         self._t_prev = t
-        if not np.any(speed > self.v_on):                    # the usual tick: no row active
-            self.activation.fill(0.0)
-            self.target.fill(0.0)
-            self.excess.fill(0.0)
+        # the usual tick, no row active: a float test, and the rows stay zero
+        if not any(abs(x) > on for x, on in zip(v.tolist(), self._v_on)):
+            if not self._zero:
+                self.activation.fill(0.0)
+                self.target.fill(0.0)
+                self.excess.fill(0.0)
+                self._zero = True
         else:
+            self._zero = False
+            speed = np.abs(v)
             self.activation[:] = smoothstep5((speed - self.v_on) / (self.v_max - self.v_on))
             over = v - np.sign(v) * self.v_on
             self.excess[:] = np.where(speed > self.v_on, self.excess + over * dt, 0.0)
