@@ -28,9 +28,9 @@ DEFAULT_TF = dict(e_p=0.01e-3, e_q=5e-5)              # README 0.0015 mm / 1e-5 
 DEFAULT_AFTER = dict(e_p=0.02e-3, e_q=1e-4)           # README 0.00369 mm / 2.07e-5 (x5, x5)
 # README: with the goal-aware reach (the default, issue 13) no hard limit is crossed; the
 # paper's reach crossed arm_joint_2's by 0.0495 rad here (its joint-limit PD sags under the
-# 0.8 model). README: "arm joints reach about 7 rad/s at the singular start" (measured 7.26
-# with the goal-aware reach, 7.25 with the paper's): a known defect this test documents.
-ARM_SPEED_BAND = (6.0, 8.5)
+# 0.8 model). README: peak arm speed 0.50 rad/s from the singular start with the goal-aware
+# reach (session 3: 7.26; the paper's reach 7.25), within the rated pi/2 (issue 13 item 4).
+ARM_SPEED_LIMIT = math.pi / 2
 # README table, case1 (paper gains, perfect model): 0.00228 mm / 3.88e-07, max after t_f
 # 0.00228 mm / 7.54e-07: allowed ~4x / ~5x.
 CASE1_TF = dict(e_p=0.01e-3, e_q=2e-6)
@@ -111,7 +111,7 @@ def test_default_demo_controller_report_agrees_with_the_judge(default_demo):
 
 def test_default_demo_crosses_no_limit_and_its_speed_is_what_the_readme_says(default_demo):
     """The goal-aware default (README: no hard limit crossed in case 3 with the derived
-    gains) and the measured defect it keeps (about 7 rad/s at the singular start)."""
+    gains, peak arm speed within the rated pi/2 rad/s from the singular start)."""
     j, m = default_demo['judged'], default_demo['metrics']
     crossing = j['crossing']
     arm_speed = float(np.abs(j['qd'][:, 3:8]).max())
@@ -119,7 +119,7 @@ def test_default_demo_crosses_no_limit_and_its_speed_is_what_the_readme_says(def
           f"rad/s, peak applied torque {np.abs(j['applied']).max():.2f} N m")
     assert not any(crossing.values()), crossing
     assert m['hard_limit_crossed'] is False
-    assert ARM_SPEED_BAND[0] <= arm_speed <= ARM_SPEED_BAND[1]
+    assert arm_speed <= ARM_SPEED_LIMIT
     assert np.abs(j['applied']).max() <= 20.0          # within the actuator limit
 
 
