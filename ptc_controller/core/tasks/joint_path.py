@@ -25,12 +25,16 @@ Deviation from tasks/posture.py (which holds the start arm shape and leaves the 
 the base rows are needed because the A-weighted inverse (eq. 15) otherwise leaves the heavy
 base behind and the light arm carries the motion into a limit or a singularity (issue 13).
 
-Singular phase (the controller's ``singular_phase``; default 'demote'). Where the pose
+Singular phase (the controller's ``singular_phase``; default 'demote_direction'). Where the pose
 level is near-singular (its smallest eigenvalue lambda below 2 eps, eps the damping threshold)
 the 6 task rows no longer fix the motion, and the damped pose level lets the robot drift in
 its weak directions. Since the pose references are this path's image (below), the path
 level alone then describes the same motion without any singularity (joint space has none):
-  - 'demote' (default): the *pose* level's weight (``PathDemotion``) is posture_weight(lambda,
+  - 'demote_direction' (default, ``DirectionDemotion``): only the pose level's weak
+    directions give way: its rows are taken in the eigenbasis of J A^-1 J^T and the row of
+    eigenvalue lambda_k gets the activation posture_weight(lambda_k, eps), so the STC keeps
+    the regular directions and the path level below fills the weak ones;
+  - 'demote' (``PathDemotion``): the whole *pose* level's weight is posture_weight(lambda,
     eps): 1 above 2 eps, 0 (floored at DEMOTED_WEIGHT) at eps, C2 in between; the torque is the
     blend of the solutions with and without the pose level (level_stack.py), so in the
     singular phase the path level under the limit rows carries the robot and the pose level
@@ -42,7 +46,10 @@ Measured (40 seeded sweep reaches, t_s = 4 s, in-process, /tmp scripts of the se
 chose it; the sweep in ``ptc bench paper`` measures the default): nominal, release ->
 demote: converged without crossing 38 -> 39 of 40, above pi/2 rad/s 8 -> 3 (the pose
 level's weak-direction transients of up to 47 rad/s are gone); 0.8 model + force with the
-'reaches' gains and the path PID below: 36 -> 37 of 40, above pi/2 rad/s 15 -> 6.
+'reaches' gains: whole-level demotion with the PD 100/20 -> with the path PID below: 36 -> 37
+of 40, above pi/2 rad/s 15 -> 4, crossings 2 -> 0. Per direction ('demote_direction') instead
+of the whole level, with the rated-speed rows, on 9 reaches that exceeded pi/2 with the
+whole-level demotion: 9 -> 1 above pi/2 (max 1.61 rad/s), all converged.
 Path gains (gains.path_kp/kd/ki = 1200/60/8000, a triple pole at -20 rad/s): under the 0.8
 model the path level alone holds the 2-D self-motion, and a PD leaves a deviation ~ deficit
 / (0.8 K_p) that grows into the singular phases (measured: 0.35 rad within 0.4 s with
