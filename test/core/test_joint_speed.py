@@ -62,13 +62,3 @@ def test_integral_term_accumulates_while_on_and_resets():
     assert not task.excess[1:].any()
     task.compute(0.004, np.zeros(8), np.zeros(8), None)      # every row off: reset
     assert not task.excess.any()
-
-
-def test_integral_term_is_clamped():
-    from ptc_controller.core.tasks.joint_speed import EXCESS_LIMIT
-    task = JointSpeedLimits(ARM, 8, RobotModel().velocity_limit[ARM])
-    qd = np.zeros(8)
-    qd[ARM[1]] = -10.0
-    for k in range(200):
-        task.compute(0.002 * k, np.zeros(8), qd, None)
-    assert task.excess[1] == pytest.approx(-EXCESS_LIMIT)

@@ -31,12 +31,6 @@ import numpy as np
 from ptc_controller.core.tasks.base import Level, Task, index_view, smoothstep5, unit_rows_t
 
 
-# rad, per joint: the integral term's clamp (anti-windup: when the torque limit keeps a row
-# from holding its speed, e.g. a goal flagged infeasible at goal time, k_i * EXCESS_LIMIT =
-# 20 rad/s^2 is all the integral adds)
-EXCESS_LIMIT = 0.05
-
-
 class JointSpeedLimits(Task):
     """Speed rows for the joints ``joint_index`` of an nv-joint model (module docstring)."""
 
@@ -78,7 +72,6 @@ class JointSpeedLimits(Task):
             self.activation[:] = smoothstep5((speed - self.v_on) / (self.v_max - self.v_on))
             over = v - np.sign(v) * self.v_on
             self.excess[:] = np.where(speed > self.v_on, self.excess + over * dt, 0.0)
-            np.clip(self.excess, -EXCESS_LIMIT, EXCESS_LIMIT, out=self.excess)
             np.multiply(-self.k_v, over, out=self.target)
             if self.k_i:
                 self.target -= self.k_i * self.excess
