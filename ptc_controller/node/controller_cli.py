@@ -6,7 +6,7 @@ from ptc_controller.core.controller import REACH_MODES, PredefinedTimeController
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.goal_planner import PLANNERS
-from ptc_controller.node.settings import load_settings
+from ptc_controller.node.settings import SPEED_LIMITS, load_settings
 from ptc_msgs_py.loop import add_loop_arguments
 
 
@@ -34,6 +34,10 @@ def parse_args(argv, description=None):
                          'configuration q*, joint TBG path, feasibility) off the control path, '
                          "q* published on /ptc/goal_configuration; paper = the paper's reach "
                          'exactly (Section 5)')
+    ap.add_argument('--speed-limit', choices=SPEED_LIMITS, default=None,
+                    help="goal_aware: rated (controller.yaml's default) = the arm joints' "
+                         'rated-speed rows (a goal infeasible within t_s arrives late); unlimited = '
+                         'none (on time, above the rating)')
     ap.add_argument('--planner', choices=PLANNERS, default='process',
                     help='goal_aware: where goals are planned: process = a worker process '
                          '(default; shares no GIL with the loop), thread = a worker thread')
@@ -49,8 +53,10 @@ def build_controller(args):
     """Settings from YAML + command line -> (settings, PredefinedTimeController)."""
     settings = load_settings(params_file=args.params, controller=args.controller,
                              gains=args.gains, model_scale=args.model_scale, t_s=args.t_s,
-                             reach=args.reach)
+                             reach=args.reach, speed_limit=args.speed_limit)
     model = RobotModel(inertia_scale=settings.model_scale)
+    speed_rows = settings.reach == 'goal_aware' and settings.speed_limit == 'rated'
     controller = PredefinedTimeController(model, settings.gains, kind=settings.controller,
-                                          posture=not args.no_posture, reach=settings.reach)
+                                          posture=not args.no_posture, reach=settings.reach,
+                                          speed_rows=speed_rows)
     return settings, controller

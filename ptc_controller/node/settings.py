@@ -11,6 +11,10 @@ from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, read_yaml, load_g
 from ptc_controller.core.robot import JOINT_NAMES
 
 TOPIC_KEYS = ('joint_states', 'commands', 'goal')
+# goal-aware reach: 'rated' = the arm joints' rated-speed rows (core/tasks/joint_speed.py; a
+# goal infeasible within t_s then arrives late), 'unlimited' = none (on time, above the
+# rating; not 'off': YAML reads that as false)
+SPEED_LIMITS = ('rated', 'unlimited')
 
 
 @dataclass(frozen=True)
@@ -26,6 +30,7 @@ class Settings:
     gains_provenance: object = None
     params_path: Path = None
     reach: str = 'goal_aware'
+    speed_limit: str = 'rated'
     extra: dict = field(default_factory=dict)
 
     @property
@@ -41,12 +46,12 @@ def _check_names(key, value, expected):
 
 
 def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None,
-                  reach=None):
+                  reach=None, speed_limit=None):
     """controller.yaml merged with command-line overrides (None = keep the file's value)."""
     path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
     data = read_yaml(path)
     allowed = {'controller', 'gains', 't_s', 'model_scale', 'topics', 'joint_names',
-               'actuator_names', 'reach'}
+               'actuator_names', 'reach', 'speed_limit'}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ValueError(f'{path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
@@ -56,6 +61,9 @@ def load_settings(params_file=None, controller=None, gains=None, model_scale=Non
     reach = reach if reach is not None else data.get('reach', 'goal_aware')
     if reach not in REACH_MODES:
         raise ValueError(f'reach must be one of {REACH_MODES}, got {reach!r}')
+    speed = speed_limit if speed_limit is not None else data.get('speed_limit', 'rated')
+    if speed not in SPEED_LIMITS:
+        raise ValueError(f'speed_limit must be one of {SPEED_LIMITS}, got {speed!r}')
     scale = model_scale if model_scale is not None else data.get('model_scale', 1.0)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (
             math.isfinite(scale) and scale > 0.0):
@@ -73,4 +81,4 @@ def load_settings(params_file=None, controller=None, gains=None, model_scale=Non
     acts = _check_names('actuator_names', data.get('actuator_names', list(ACTUATOR_NAMES)),
                         ACTUATOR_NAMES)
     return Settings(kind, str(gains_name), gain_set.gains, float(scale), dict(topics), joints,
-                    acts, gain_set.path, gain_set.provenance, path, reach)
+                    acts, gain_set.path, gain_set.provenance, path, reach, speed)

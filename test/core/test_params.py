@@ -57,3 +57,22 @@ def test_settings_validation(tmp_path):
         params.load_gains(str(g))
     with pytest.raises(ValueError, match='not found'):
         params.load_gains('no_such_set')
+
+
+def test_speed_limit_setting(tmp_path):
+    """controller.yaml's speed_limit (rated by default) and its override; bad values named."""
+    from ptc_controller.node.controller_cli import build_controller, parse_args
+    assert node_settings.load_settings().speed_limit == 'rated'
+    assert node_settings.load_settings(speed_limit='unlimited').speed_limit == 'unlimited'
+    base = params.paths.config_path('controller.yaml').read_text()
+    off = write(tmp_path, "c3.yaml",
+                base.replace("speed_limit: rated", "speed_limit: unlimited", 1))
+    assert node_settings.load_settings(params_file=off).speed_limit == 'unlimited'
+    with pytest.raises(ValueError, match='speed_limit'):
+        node_settings.load_settings(speed_limit='fast')
+    args, _ = parse_args([])
+    assert build_controller(args)[1].speed is not None            # goal-aware, rated
+    args, _ = parse_args(['--speed-limit', 'unlimited'])
+    assert build_controller(args)[1].speed is None
+    args, _ = parse_args(['--reach', 'paper'])
+    assert build_controller(args)[1].speed is None                # the paper's reach: none
