@@ -395,7 +395,7 @@ def main(argv=None) -> int:
         g = settings.gains
         node.get_logger().info(
             f'ptc controller: {settings.controller}, reach {settings.reach}{planner_note(ctl)}, '
-            f'arm speed rows {"rated" if ctl.speed is not None else "none"}, '
+            f'arm speed rows {"rated" if controller.speed is not None else "none"}, '
             f'gains {settings.gains_name} '
             f'(t_s={g.t_s} s, k_fr={g.k_fr}, k1={g.k1}, k2={g.k2}), model scale '
             f'{settings.model_scale}; holding the start pose until a goal arrives')
