@@ -256,10 +256,12 @@ def warm_up():
     for Jm in (np.zeros((6, nv)), np.asfortranarray(np.zeros((6, nv)))):
         for Rm in (R, np.asfortranarray(R)):
             pose_update(Rm, np.zeros(3), Jm, np.zeros(6), np.zeros(nv),
-                        np.array([0, 0, 0, 1.0, 0, 0, 0]), np.zeros(4), False, out)
+                        np.array([0, 0, 0, 1.0, 0, 0, 0]), (0.0, 0.0, 0.0, 0.0), False, out)
     st = np.zeros((8, 6))
+    # the hint and h are tuples at every call site (PoseTask.relative, evaluate_scalar): a
+    # different type would compile a new specialization inside the first goal's ticks
     track_stc(out[E0:E0 + 6], out[ED0:ED0 + 6], np.zeros((3, 6)), np.zeros((2, 6)),
-              np.zeros(6), True, 0.002, 0.0, st)
+              (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), True, 0.002, 0.0, st)
     buf = np.zeros((7, nv))
     joint_ref(buf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     path_target(buf, np.zeros(nv), np.zeros(nv), 1.0, 1.0, 1.0, 0.002, 0.05, np.zeros(nv),

@@ -1,0 +1,46 @@
+"""After the controller's warm-up no numba kernel compiles inside a tick (issue 18): a kernel
+called with argument types its warm-up did not use compiles a new specialization on the
+first such call -- tens of seconds inside the 500 Hz loop after a fresh install (measured:
+the first goal of `ros2 launch` after a pip install stalled the controller until launch
+killed it). Drives the controller node in-process (FakeNode) through a goal."""
+import numpy as np
+import pytest
+
+from ptc_controller.core import cases, fast_hierarchy, fast_linalg, fast_tasks
+
+pytestmark = pytest.mark.skipif(not fast_linalg.HAVE_NUMBA, reason='numba not installed')
+
+
+def _signatures():
+    out = {}
+    for mod in (fast_tasks, fast_hierarchy, fast_linalg):
+        for name in dir(mod):
+            f = getattr(mod, name)
+            if hasattr(f, 'signatures') and hasattr(f, 'py_func'):
+                out[f'{mod.__name__}.{name}'] = set(map(str, f.signatures))
+    return out
+
+
+@pytest.mark.parametrize('reach', ['goal_aware', 'paper'])
+def test_a_goal_compiles_no_new_kernel(reach):
+    import test_goal_aware_node as T
+    fast_hierarchy.warm_up()
+    before = _signatures()
+    q0 = np.asarray(cases.start(1)[0], float)
+    ctl, _ = T.make_node(reach=reach, planner='thread')
+    try:
+        feed = T.Feeder(ctl, q0)
+        feed.tick()
+        ctl.on_goal(T.goal_msg(*cases.goal()))
+        if reach == 'goal_aware':
+            feed.until_planned()
+        for _ in range(30):
+            feed.tick()
+    finally:
+        while T._MADE:                      # the helper module's own list of made nodes
+            node = T._MADE.pop()
+            if node.planner is not None:
+                node.planner.close()
+    after = _signatures()
+    new = {k: v - before.get(k, set()) for k, v in after.items() if v - before.get(k, set())}
+    assert not new, f'kernels compiled inside ticks: {new}'
