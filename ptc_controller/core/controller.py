@@ -296,6 +296,10 @@ class PredefinedTimeController:
     # ------------------------------------------------------------------ one tick
     def step(self, t, q, qd):
         c0 = time.perf_counter()
+        # own, writable, aligned copies: the node's zero-copy state views (np.frombuffer on a
+        # CDR payload) are read-only and may be unaligned, a numba type of their own that
+        # would compile new kernel specializations inside the loop (test_kernels_warm.py)
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)
         terms = self.model.compute(q, qd)
         c1 = time.perf_counter()
         if not self.has_goal:  # first step: hold the start pose (no window)

@@ -21,13 +21,14 @@ def _signatures():
     return out
 
 
-@pytest.mark.parametrize('reach', ['goal_aware', 'paper'])
-def test_a_goal_compiles_no_new_kernel(reach):
+@pytest.mark.parametrize('reach, planner', [('goal_aware', 'process'),
+                                            ('goal_aware', 'thread'), ('paper', 'thread')])
+def test_a_goal_compiles_no_new_kernel(reach, planner):
     import test_goal_aware_node as T
     fast_hierarchy.warm_up()
     before = _signatures()
     q0 = np.asarray(cases.start(1)[0], float)
-    ctl, _ = T.make_node(reach=reach, planner='thread')
+    ctl, _ = T.make_node(reach=reach, planner=planner)
     try:
         feed = T.Feeder(ctl, q0)
         feed.tick()
@@ -36,6 +37,14 @@ def test_a_goal_compiles_no_new_kernel(reach):
             feed.until_planned()
         for _ in range(30):
             feed.tick()
+        # the node's zero-copy states: read-only, unaligned views of a CDR payload
+        ctrl = ctl.controller
+        for k in range(3):
+            raw = b'\0' + q0.tobytes() + np.zeros(8).tobytes()
+            q = np.frombuffer(raw, dtype='<f8', count=8, offset=1)
+            qd = np.frombuffer(raw, dtype='<f8', count=8, offset=65)
+            assert not q.flags.writeable and not q.flags.aligned
+            ctrl.step(feed.t + 0.002 * (k + 1), q, qd)
     finally:
         while T._MADE:                      # the helper module's own list of made nodes
             node = T._MADE.pop()
