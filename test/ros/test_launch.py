@@ -39,6 +39,13 @@ def ros2_env():
     env['PATH'] = f'{VENV / "bin"}{os.pathsep}{env["PATH"]}'
     subprocess.run([str(VENV / 'bin' / 'pip'), 'install', '-q', '--disable-pip-version-check',
                     '.[pypi]'], cwd=REPO, env=env, check=True, timeout=900)
+    # compile the numba kernels into that install's cache once, as `make install` does for
+    # the project's venv: measured, the first `ros2 launch` after a fresh install otherwise
+    # stalled its controller after the first goal (not found why in session 4; a second
+    # launch on the same install passes)
+    subprocess.run([str(VENV / 'bin' / 'python'), '-c', 'from ptc_controller.core.'
+                    'fast_hierarchy import warm_up; warm_up()'], cwd='/', env=env, check=True,
+                   timeout=900)
     return str(VENV / 'bin' / 'ros2'), env
 
 
