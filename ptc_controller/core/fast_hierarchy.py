@@ -42,12 +42,9 @@ IMPLS = ('fast', 'reference')
 
 
 def new_stack(nv, damping_threshold=1e-3, impl=None):
-    """The controller's level stack: 'fast' (this module, PTC_STACK=fast) or 'reference'
-    (level_stack.LevelStack, the default); ``impl=None`` reads PTC_STACK."""
-    # 'reference' by default: measured, the first `ros2 launch` of a fresh install stalled
-    # its controller after the first goal with the numba paths on (cause not found; README
-    # "Performance"); PTC_STACK=fast opts in
-    impl = impl or os.environ.get('PTC_STACK') or 'reference'
+    """The controller's level stack: 'fast' (this module; the default when numba imports)
+    or 'reference' (level_stack.LevelStack); ``impl=None`` reads PTC_STACK."""
+    impl = impl or os.environ.get('PTC_STACK') or 'fast'
     if impl not in IMPLS:
         raise ValueError(f'stack implementation must be one of {IMPLS}, got {impl!r}')
     if impl == 'fast' and HAVE_NUMBA:

@@ -36,8 +36,8 @@ IMPLS = ('fast', 'reference')
 
 
 def impl():
-    """'fast' or 'reference' (PTC_TASKS; 'reference' by default and without numba)."""
-    name = os.environ.get('PTC_TASKS') or 'reference'   # opt-in, as PTC_STACK (fast_hierarchy)
+    """'fast' or 'reference' (PTC_TASKS; 'fast' by default, 'reference' without numba)."""
+    name = os.environ.get('PTC_TASKS') or 'fast'
     if name not in IMPLS:
         raise ValueError(f'PTC_TASKS must be one of {IMPLS}, got {name!r}')
     return name if HAVE_NUMBA else 'reference'

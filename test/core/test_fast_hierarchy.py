@@ -273,9 +273,6 @@ def test_not_positive_definite_behaves_like_the_reference():
 
 
 def test_selection_and_warm_up(monkeypatch):
-    monkeypatch.delenv('PTC_STACK', raising=False)
-    assert type(new_stack(N)) is LevelStack            # the default (fast_hierarchy.new_stack)
-    monkeypatch.setenv('PTC_STACK', 'fast')
     assert isinstance(new_stack(N), FastLevelStack)
     monkeypatch.setenv('PTC_STACK', 'reference')
     assert type(new_stack(N)) is LevelStack

@@ -251,6 +251,4 @@ def test_selection(monkeypatch):
     with pytest.raises(ValueError):
         fast_tasks.impl()
     monkeypatch.delenv('PTC_TASKS')
-    assert fast_tasks.impl() == 'reference' and not PoseTask(NV).fast   # the default
-    monkeypatch.setenv('PTC_TASKS', 'fast')
     assert fast_tasks.impl() == 'fast' and PoseTask(NV).fast

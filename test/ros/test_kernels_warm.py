@@ -23,10 +23,8 @@ def _signatures():
 
 @pytest.mark.parametrize('reach, planner', [('goal_aware', 'process'),
                                             ('goal_aware', 'thread'), ('paper', 'thread')])
-def test_a_goal_compiles_no_new_kernel(reach, planner, monkeypatch):
+def test_a_goal_compiles_no_new_kernel(reach, planner):
     import test_goal_aware_node as T
-    monkeypatch.setenv('PTC_STACK', 'fast')       # the opt-in fast paths (their default is
-    monkeypatch.setenv('PTC_TASKS', 'fast')       # the reference code)
     fast_hierarchy.warm_up()
     before = _signatures()
     q0 = np.asarray(cases.start(1)[0], float)
