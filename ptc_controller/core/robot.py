@@ -28,3 +28,6 @@ TORQUE_LIMIT_NM = 20.0
 REJECT_FACTOR = 10.0
 # 500 Hz: the simulator's step and the controller's nominal period.
 PERIOD_S = 0.002
+# The longest gap between two ticks an integrator advances by (the STC, the limit rows', the
+# path level's and the speed rows' integrals): a paused sim does not wind them up.
+MAX_DT = 0.05

@@ -15,12 +15,11 @@ h1 e_1i + h2 e_2i (a documented deviation; reason and argument in tasks/joint_pa
 import numpy as np
 
 from ptc_controller.core import fast_tasks
-from ptc_controller.core.robot import PERIOD_S
+from ptc_controller.core.robot import MAX_DT, PERIOD_S
 from ptc_controller.core.super_twisting import PDLike, SuperTwisting
 from ptc_controller.core.tbg import TimeBaseGenerator
 
 _NO_H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-MAX_DT = 0.05              # a longer gap (paused sim) does not wind the integrator up
 
 
 class PredefinedTimeTracking:

@@ -50,12 +50,12 @@ from 0.52 rad (PD) to 0.17 rad). The integral advances by the time between ``com
 import numpy as np
 
 from ptc_controller.core import fast_tasks
+from ptc_controller.core.robot import MAX_DT
 from ptc_controller.core.tasks.base import (Level, Task, index_view, smoothstep5,
                                             smoothstep5_scalar, unit_rows_t)
 
 __all__ = ['JointLimits', 'smoothstep5', 'smoothstep5_scalar']
 MODES = ('pd', 'pid')
-MAX_DT = 0.05           # s: a longer gap (paused sim) does not wind the integral up
 
 
 class JointLimits(Task):

@@ -80,6 +80,7 @@ import pinocchio as pin
 
 from ptc_controller.core import fast_tasks
 from ptc_controller.core.model import ModelTerms
+from ptc_controller.core.robot import MAX_DT
 from ptc_controller.core.tasks.base import Level, Task, unit_rows_t
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import posture_weight
@@ -88,7 +89,6 @@ from ptc_controller.core.tbg import TimeBaseGenerator
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 SINGULAR_PHASES = ('demote', 'demote_direction', 'release', 'none')
 INTEGRAL_LIMIT = 0.05    # rad s, per joint: the path level's integral term's clamp
-MAX_DT = 0.05            # s, a longer gap between ticks (paused sim) integrates no more
 # the demoted pose level keeps this weight (not 0) so that it is still solved and its
 # conditioning, which decides when it comes back, is measured every tick
 DEMOTED_WEIGHT = 1e-9

@@ -28,6 +28,7 @@ on the transients (singular starts, model error).
 """
 import numpy as np
 
+from ptc_controller.core.robot import MAX_DT
 from ptc_controller.core.tasks.base import Level, Task, index_view, smoothstep5, unit_rows_t
 
 
@@ -57,7 +58,7 @@ class JointSpeedLimits(Task):
 
     def compute(self, t, q, qd, terms):
         v = qd[self._take]
-        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), 0.05)
+        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), MAX_DT)
         self._t_prev = t
         # the usual tick, no row active: a float test, and the rows stay zero
         if not any(abs(x) > on for x, on in zip(v.tolist(), self._v_on)):
