@@ -40,9 +40,9 @@ def ros2_env():
     subprocess.run([str(VENV / 'bin' / 'pip'), 'install', '-q', '--disable-pip-version-check',
                     '.[pypi]'], cwd=REPO, env=env, check=True, timeout=900)
     # compile the numba kernels into that install's cache once, as `make install` does for
-    # the project's venv: measured, the first `ros2 launch` after a fresh install otherwise
-    # stalled its controller after the first goal (not found why in session 4; a second
-    # launch on the same install passes)
+    # the project's venv, so no launched node pays it. (Session 4: the two goal-sending tests
+    # below fail in the full suite on a fresh clone -- the controller does not stop within
+    # 30 s of SIGINT -- with or without this step, and pass alone; cause not found.)
     subprocess.run([str(VENV / 'bin' / 'python'), '-c', 'from ptc_controller.core.'
                     'fast_hierarchy import warm_up; warm_up()'], cwd='/', env=env, check=True,
                    timeout=900)
