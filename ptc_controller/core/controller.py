@@ -157,6 +157,9 @@ class PredefinedTimeController:
         if speed_rows:
             self.speed = self.add_task(JointSpeedLimits(arm_idx, nv, model.velocity_limit[ARM]),
                                        priority=1)
+        if isinstance(self.pose.demotion, DirectionDemotion):
+            # the rows above the pose level that take joints away from it
+            self.pose.demotion.above = tuple(t for t in (self.limits, self.speed) if t)
         self.stack = new_stack(nv, gains.damping_threshold)   # fast_hierarchy.py
         self.hid = self.stack.hid
         self._tau9 = np.zeros(9)

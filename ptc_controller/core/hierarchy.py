@@ -54,8 +54,12 @@ import numpy as np
 try:
     from numpy.linalg import _umath_linalg as _ul
     _cholesky, _lin_solve, _eigh = _ul.cholesky_lo, _ul.solve, _ul.eigh_lo
+    _eigvalsh = _ul.eigvalsh_lo
 except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
     _cholesky, _lin_solve, _eigh = np.linalg.cholesky, np.linalg.solve, np.linalg.eigh
+    _eigvalsh = np.linalg.eigvalsh
+# for the tasks' own small symmetric problems (tasks/joint_path.DirectionDemotion)
+sym_eigh, sym_eigvalsh = _eigh, _eigvalsh
 
 
 def damped_reciprocal(lam, eps):

@@ -13,8 +13,8 @@ from ptc_controller.core.goal_ik import SPEED_MARGIN, GoalIK
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import ARM
 from ptc_controller.core.tasks.joint_path import (DEMOTED_WEIGHT, INTEGRAL_LIMIT,
-                                                  JointPathPosture, JointTBGReference,
-                                                  PathDemotion)
+                                                  DirectionDemotion, JointPathPosture,
+                                                  JointTBGReference, PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tbg import H1_RATE_PEAK
 
@@ -128,3 +128,98 @@ def test_plan_prefers_a_configuration_within_the_rated_speed(model):
     plan = ctl.plan_goal(p['goal_p'], p['goal_q'], p['q0'])
     assert plan.accepted and plan.feasible
     assert plan.feasibility.peak_arm_speed <= math.pi / 2
+
+
+class _PoseRows:
+    """A pose task stand-in for DirectionDemotion: J, drift, the last report."""
+    report = None
+
+    def __init__(self, J):
+        self.J, self.Jdot_qd = J, np.zeros(6)
+
+
+class _Rows:
+    def __init__(self, index, activation):
+        self.index, self.activation = np.asarray(index), np.asarray(activation, float)
+
+
+def _jacobian(sigmas, seed=3):
+    """A 6 x 8 J with the given singular values (random orthonormal bases)."""
+    rng = np.random.default_rng(seed)
+    U = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+    V = np.linalg.qr(rng.normal(size=(8, 8)))[0]
+    return U @ np.diag(sigmas) @ V[:, :6].T
+
+
+@pytest.mark.parametrize('weak, expected', [(0.5, None), (0.04, 'partial'), (0.01, 0.0)])
+def test_direction_demotion_fades_a_kinematically_weak_direction(weak, expected):
+    """The row of J's weakest singular direction fades over SIGMA_BAND (0.02, 0.06): full
+    (no rotation) above, partial inside, gone below; A = I keeps lambda_k = sigma_k^2 >= the
+    eigenvalue band for every row but the weak one."""
+    J = _jacobian([1.2, 1.0, 0.9, 0.7, 0.6, weak])
+    rule = DirectionDemotion(_Active(True), _PoseRows(J), 1e-3)
+    terms = type('T', (), {'A': np.eye(8)})()
+    u = np.arange(1.0, 7.0)
+    level = rule.level(rule.pose, u, terms)
+    if expected is None:
+        assert rule.U is None and level.activation is None
+        np.testing.assert_array_equal(level.jacobian_t, J.T)
+        return
+    U = rule.U
+    np.testing.assert_allclose(U.T @ J @ J.T @ U, np.diag(np.diag(U.T @ J @ J.T @ U)),
+                               atol=1e-12)                           # J's singular basis
+    np.testing.assert_allclose(level.jacobian_t, J.T @ U, atol=1e-15)
+    np.testing.assert_allclose(level.target, u @ U, atol=1e-15)
+    weakest = int(np.argmin(np.linalg.norm(J.T @ U, axis=0)))
+    others = np.delete(level.activation, weakest)
+    np.testing.assert_array_equal(others, 1.0)
+    if expected == 'partial':
+        assert 0.0 < level.activation[weakest] < 1.0
+    else:
+        assert level.activation[weakest] == 0.0
+    np.testing.assert_allclose(rule.to_task(level.target), u, atol=1e-14)   # rotated back
+
+
+def test_direction_demotion_sees_the_joints_the_rows_above_hold():
+    """A speed or limit row that takes a joint makes the pose level singular where J alone is
+    not (sweep chain 2 link 0, 0.8 model, session 5): J's columns of held joints are zeroed."""
+    J = _jacobian([1.2, 1.0, 0.9, 0.7, 0.6, 0.5])
+    J[:, 0] = 0.0
+    J[5, :] = 0.0
+    J[5, 0] = 0.5                 # row 6 is served by joint 0 alone
+    speed = _Rows([0, 1], [0.0, 0.0])
+    rule = DirectionDemotion(_Active(True), _PoseRows(J), 1e-3, above=(speed,))
+    terms = type('T', (), {'A': np.eye(8)})()
+    rule.level(rule.pose, np.zeros(6), terms)
+    assert rule.U is None                                   # joint 0 free: regular
+    speed.activation[0] = 0.97                              # its speed row comes on:
+    level = rule.level(rule.pose, np.zeros(6), terms)       # column 0 scaled by 0.03
+    assert rule.U is not None and level.activation.min() == 0.0
+    np.testing.assert_array_equal(level.jacobian_t, J.T @ rule.U)   # the rows keep joint 0
+    speed.activation[0] = 0.5                               # 0.25 in sigma: back to full
+    level = rule.level(rule.pose, np.zeros(6), terms)
+    assert rule.U is None
+
+
+def test_direction_demotion_off_while_the_references_are_theorem_1s():
+    J = _jacobian([1.2, 1.0, 0.9, 0.7, 0.6, 0.001])
+    rule = DirectionDemotion(_Active(False), _PoseRows(J), 1e-3)
+    level = rule.level(rule.pose, np.zeros(6), type('T', (), {'A': np.eye(8)})())
+    assert rule.U is None and level.activation is None
+
+
+def test_tool_vertical_crossing_stays_within_the_rated_speed(model):
+    """Sweep chain 8 link 3 (nominal, t_s = 4 s; session 4's sweep): the joint path crosses
+    the tool-vertical singularity at t = 2.37 s. With session 4's eigenvalue-band demotion
+    the pose row left in one tick and arm_joint_5 reached 13.3 rad/s; measured now 0.98 rad/s,
+    converged at t_f."""
+    from ptc_controller.tools.sweep_sim import simulate
+    q0 = [-0.414413954003686, -0.24151996572303416, 6.842644586003136, 1.8926639507304734,
+          1.7652597705309976, -4.416125327734595, 3.016955465307974, 5.0787686423925145]
+    goal = ([0.104581166963851, 0.17484018712353167, 0.6621873584705202],
+            [0.26138483849588146, -0.12098966236007018, 0.024314825881524678,
+             0.9573130402584253])
+    r = simulate(q0, goal, 'stc', 'paper', 4.0, 1.0, False, after_s=0.2, reach='goal_aware')
+    assert r['goal_plan']['feasible']
+    assert r['converged_tf'] and not r['hard_limit_crossed']
+    assert r['peak_arm_joint_speed_rad_s'] <= math.pi / 2

@@ -10,13 +10,17 @@ target
 s5 the C2 smoothstep of tasks/joint_limits.py: inactive below v_on = ``on_fraction`` v_max,
 fully active from v_max on, and then a first-order pull of the speed back to v_on with time
 constant 1 / k_v, plus an integral term -k_i int (qd_j - sign(qd_j) v_on) dt over the time the
-row is on (reset when it goes off): k_v = 40, k_i = 400 put a double pole at -20 rad/s, the
-path level's. Why the integral: under the 0.8 model the achieved acceleration is 0.8 qdd* -
-0.2 A^-1 b, and on the light wrist joints -0.2 A^-1 b is hundreds of rad/s^2 at speed, so a
-P row (k_v = 20, sessions 3-4's first version) did not hold: Table 1 case 3 with the paper's
-gains ran arm_joint_4 at 5.2 rad/s into its limit (crossed by 0.128 rad) after t_f; with the
-PI rows no joint crossed (peak 2.7 rad/s, in-process, `ptc bench paper` measures it through
-the nodes). The rows are handed to the stack with their activations like the limit rows
+row is on (reset when it goes off): k_v = 100, k_i = 2500 put a double pole at -50 rad/s. Why
+the integral: under the 0.8 model the achieved acceleration is 0.8 qdd* - 0.2 A^-1 b, and on
+the light wrist joints -0.2 A^-1 b is tens to hundreds of rad/s^2 (measured ~70 rad/s^2 on
+arm_joint_4 from rest), so a P row (k_v = 20, session 4's first version) did not hold: Table
+1 case 3 with the paper's gains ran arm_joint_4 at 5.2 rad/s into its limit (crossed by
+0.128 rad) after t_f; with PI rows 40/400 (session 4) no joint crossed (peak 2.7 rad/s).
+Session 5 (with the kinematic singular-phase demotion, tasks/joint_path.py): 40/400 ->
+100/2500 on the 48 sweep runs of session 4 that exceeded pi/2 or crossed at t_s >= 4 s: ok
+46 -> 45, over pi/2 20 -> 20, crossings 1 -> 0; on 40 random sweep runs (t_s >= 2 s) ok 35 ->
+36, crossings 2 -> 0; case 3 with the paper's gains 2.71 -> 1.80 rad/s, in-process; 200/10000
+ran one infeasible reach away (537 rad/s), not taken. The rows are handed to the stack with their activations like the limit rows
 (Mansard's continuous inverse, core/level_stack.py), so the torque stays continuous.
 
 Why a separate level below the joint limits: a limit row must win over a speed row (stopping
@@ -37,7 +41,7 @@ class JointSpeedLimits(Task):
 
     name = 'joint_speed'
 
-    def __init__(self, joint_index, nv, v_max, on_fraction=0.8, k_v=40.0, k_i=400.0):
+    def __init__(self, joint_index, nv, v_max, on_fraction=0.8, k_v=100.0, k_i=2500.0):
         """``v_max``: the joints' rated speeds (scalar or one per joint; the controller
         passes the URDF's, model.velocity_limit)."""
         self.index = np.asarray(joint_index, int)
