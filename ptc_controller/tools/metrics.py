@@ -8,14 +8,25 @@ import math
 import numpy as np
 
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.robot import TORQUE_LIMIT_NM
+from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix, relative_quaternion
 from ptc_msgs_py.bag import read_topics
 
 POSITION_BOUND_M = 1e-3
 ORIENTATION_BOUND = 1e-3
 AFTER_WINDOW_S = 2.0
-SPEED_LIMIT_RAD_S = math.pi / 2  # the arm joints' rated speed the runs are reported against
+
+
+def _rated_arm_speed():
+    """The arm joints' rated speed the runs are reported against: the URDF's velocity limit
+    (youbot-facts.md: about pi/2 rad/s, the same for the five joints), read, not restated."""
+    limits = RobotModel().velocity_limit[ARM]
+    if not np.allclose(limits, limits[0]):
+        raise ValueError(f'the reports assume one rated arm speed, the URDF has {limits}')
+    return float(limits[0])
+
+
+SPEED_LIMIT_RAD_S = _rated_arm_speed()
 
 
 def vector_series(messages, field):

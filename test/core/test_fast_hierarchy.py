@@ -177,7 +177,7 @@ def test_controller_step_fast_equals_reference(model, gains, reach, kind):
         assert ((weights > 0.0) & (weights < 1.0)).sum() >= 5, 'posture level released'
         assert (weights == 0.0).sum() >= 5, 'posture level off (pose level damped)'
     else:     # the singular phase: the pose level's weak directions give way (joint_path.py)
-        assert rotated >= 5, 'pose level in its eigenbasis (weak directions demoted)'
+        assert rotated >= 5, "pose level in J's singular basis (weak directions demoted)"
     assert loose <= 40, f'{loose} of 240 states needed more than the relative bound'
 
 
