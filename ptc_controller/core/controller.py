@@ -70,6 +70,7 @@ from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 from ptc_controller.core.tasks.joint_path import (SINGULAR_PHASES, JointPathPoseReference,
                                                   DirectionDemotion, JointPathPosture,
+                                                  KinematicDemotion,
                                                   JointTBGReference, PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import Posture
@@ -120,7 +121,8 @@ class PredefinedTimeController:
     issue-13 reach (module docstring); ``limit_mode`` overrides its limit law ('pd'|'pid');
     ``singular_phase`` (goal-aware only): what gives way while the pose level is
     near-singular and the joint path is active: 'demote_direction' (default) the pose level's
-    weak directions, 'demote' the whole pose level, 'release' the path level (sessions 2-3's
+    weak directions by J A^-1 J^T's eigenvalues, 'demote_kinematic' the same by J's singular
+    values, 'demote' the whole pose level, 'release' the path level (sessions 2-3's
     default), 'none' neither (tasks/joint_path.py, "Singular phase"). ``speed_rows`` (default:
     on for the goal-aware reach, off for the paper's): the arm joints' rated-speed rows
     between the limit and pose levels (tasks/joint_speed.py).
@@ -157,7 +159,7 @@ class PredefinedTimeController:
         if speed_rows:
             self.speed = self.add_task(JointSpeedLimits(arm_idx, nv, model.velocity_limit[ARM]),
                                        priority=1)
-        if isinstance(self.pose.demotion, DirectionDemotion):
+        if isinstance(self.pose.demotion, KinematicDemotion):
             # the rows above the pose level that take joints away from it
             self.pose.demotion.above = tuple(t for t in (self.limits, self.speed) if t)
         self.stack = new_stack(nv, gains.damping_threshold)   # fast_hierarchy.py
@@ -184,7 +186,8 @@ class PredefinedTimeController:
                                         held_while=pose_ref if demote else None,
                                         ki=gains.path_ki)
         if demote:
-            rule = PathDemotion if singular_phase == 'demote' else DirectionDemotion
+            rule = {'demote': PathDemotion, 'demote_direction': DirectionDemotion,
+                    'demote_kinematic': KinematicDemotion}[singular_phase]
             self.pose.demotion = rule(pose_ref, self.pose, gains.damping_threshold)
 
     def add_task(self, task, priority=None):

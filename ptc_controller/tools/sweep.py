@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ptc_controller.core.controller import REACH_MODES
+from ptc_controller.core.tasks.joint_path import SINGULAR_PHASES
 from ptc_controller.core.robot import ARM, PERIOD_S, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix
 from ptc_controller.tools import sweep_causes as SC
@@ -107,8 +108,11 @@ def make_problems(n, seed=0, base_range=0.5):
 # ------------------------------------------------------------------ the runs
 def _label(task):
     """The inputs every row of a task carries."""
-    return {'mode': task['mode'], 'condition': task['condition'], 't_s': task['t_s'],
-            'controller': task['controller'], 'reach': task['reach']}
+    label = {'mode': task['mode'], 'condition': task['condition'], 't_s': task['t_s'],
+             'controller': task['controller'], 'reach': task['reach']}
+    if task.get('singular_phase'):
+        label['singular_phase'] = task['singular_phase']
+    return label
 
 
 def _run_task(task):
@@ -117,13 +121,15 @@ def _run_task(task):
     args = (task['controller'], c['gains'], task['t_s'], c['model_scale'], c['disturbance'],
             task['after_s'], task['reach'])
     label = _label(task)
+    phase = task.get('singular_phase')
     if task['mode'] == 'chained':
-        rows = run_chain(task['item'], *args, label=label)
+        rows = run_chain(task['item'], *args, label=label, singular_phase=phase)
     else:
         p = task['item']
         row = {'problem': p['index'], 'q_goal': p['q_goal'], **label}
         try:
-            r = simulate(p['q0'], (p['goal_p'], p['goal_q']), *args[:6], reach=args[6])
+            r = simulate(p['q0'], (p['goal_p'], p['goal_q']), *args[:6], reach=args[6],
+                         singular_phase=phase)
             r.update(row)
             row = r
         except Exception as exc:     # a run that fails is reported, not hidden
@@ -133,11 +139,12 @@ def _run_task(task):
     return [SC.annotate(r) for r in rows]
 
 
-def make_tasks(problems, chains, conditions, t_s_values, after_s, reach, controller):
+def make_tasks(problems, chains, conditions, t_s_values, after_s, reach, controller,
+               singular_phase=None):
     """Every (problem or chain) x condition x t_s task, the longest first."""
     tasks = [{'mode': mode, 'item': item, 'condition': c, 't_s': float(ts),
               'after_s': after_s, 'reach': None if controller.startswith('tsid') else reach,
-              'controller': controller}
+              'controller': controller, 'singular_phase': singular_phase}
              for mode, items in (('chained', chains), ('independent', problems))
              for ts in t_s_values for c in conditions for item in items]
     return sorted(tasks, key=lambda t: -task_sim_seconds(t))
@@ -194,14 +201,15 @@ def _row_key(r):
 
 def run_sweep(n_starts=100, seed=0, t_s_values=T_S_VALUES, conditions=None, workers=2,
               after_s=1.0, base_range=0.5, progress=print, reach=DEFAULT_REACH, chains=0,
-              chain_length=10, controller='stc', estimate=True):
+              chain_length=10, controller='stc', estimate=True, singular_phase=None):
     """All (problem or chain) x t_s x condition runs of ``controller``; returns {'settings',
     'problems', 'chains', 'runs' (one row per reach), 'summary' (independent),
     'chained_summary'}."""
     conditions = list(conditions or DEFAULT_CONDITIONS)
     problems = make_problems(n_starts, seed, base_range)
     chain_list = make_chains(chains, chain_length, seed, base_range, sample_configuration)
-    tasks = make_tasks(problems, chain_list, conditions, t_s_values, after_s, reach, controller)
+    tasks = make_tasks(problems, chain_list, conditions, t_s_values, after_s, reach, controller,
+                       singular_phase)
     sim_s = sum(map(task_sim_seconds, tasks))
     rate = calibrate(controller, reach) if estimate and tasks else None
     est = estimate_wall_s(tasks, rate, workers) if rate else None
@@ -216,6 +224,7 @@ def run_sweep(n_starts=100, seed=0, t_s_values=T_S_VALUES, conditions=None, work
                 'conditions': {c: CONDITIONS[c] for c in conditions}, 'after_s': after_s,
                 'base_range_m': base_range, 'workers': workers, 'reach': reach,
                 'controller': controller, 'chains': chains, 'chain_length': chain_length,
+                'singular_phase': singular_phase,
                 'dt_s': PERIOD_S, 'torque_limit_nm': TORQUE_LIMIT_NM, 'runs': len(runs),
                 'tasks': len(tasks), 'simulated_s': sim_s, 'wall_s': wall,
                 'estimated_wall_s': est, 'calibrated_wall_per_sim_s': rate,
@@ -293,10 +302,12 @@ def main(argv=None):
                     help=f"the controller's reach (core/controller.py; default {DEFAULT_REACH})")
     ap.add_argument('--controller', choices=CONTROLLERS, default='stc',
                     help=f'stc (default), pd, or the TSID peer ({PEER_CONTROLLER})')
+    ap.add_argument('--singular-phase', choices=SINGULAR_PHASES, default=None,
+                    help="the goal-aware reach's singular phase (default: the controller's)")
     a = ap.parse_args(argv)
     res = run_sweep(a.starts, a.seed, a.t_s, a.conditions, a.workers, a.after,
                     reach=a.reach, chains=a.chains, chain_length=a.chain_length,
-                    controller=a.controller)
+                    controller=a.controller, singular_phase=a.singular_phase)
     print(json.dumps({'summary': res['summary'], 'chained_summary': res['chained_summary']},
                      indent=1, default=float))
     if a.out:

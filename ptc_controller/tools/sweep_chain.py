@@ -47,7 +47,7 @@ def make_chains(n_chains, length, seed=0, base_range=0.5, sampler=None):
 
 
 def run_chain(chain, controller, gains, t_s, model_scale, disturbance, after_s, reach,
-              label=None):
+              label=None, singular_phase=None):
     """The chain's reaches in order (module docstring); one row per goal, with 'chain',
     'link', 'q_goal' and ``label`` (dict) merged in."""
     rows = []
@@ -62,7 +62,8 @@ def run_chain(chain, controller, gains, t_s, model_scale, disturbance, after_s, 
             continue
         try:
             r = simulate(q, (g['goal_p'], g['goal_q']), controller, gains, t_s, model_scale,
-                         disturbance, after_s, reach=reach, qd0=qd, t0=t0)
+                         disturbance, after_s, reach=reach, qd0=qd, t0=t0,
+                         singular_phase=singular_phase)
             q, qd, t0 = r['q_end'], r['qd_end'], r['t_end']
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
                 stopped = g['link']

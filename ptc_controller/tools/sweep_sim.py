@@ -67,13 +67,15 @@ def scaled_urdf(factor, directory=None):
 
 
 def make_controller(controller, gains_name, t_s, model_scale, tsid_options=None,
-                    reach='paper'):
+                    reach='paper', singular_phase=None):
     """('stc'|'pd', gain set) -> PredefinedTimeController (``reach``: 'paper' | 'goal_aware',
-    core/controller.py); 'tsid-constant'|'tsid-minjerk' -> TsidReach on the (scaled) URDF."""
+    ``singular_phase``: None = the controller's default, core/controller.py);
+    'tsid-constant'|'tsid-minjerk' -> TsidReach on the (scaled) URDF."""
     if controller in ('stc', 'pd'):
         gains = load_gains(gains_name, t_s=t_s)
+        extra = {} if singular_phase is None else {'singular_phase': singular_phase}
         return PredefinedTimeController(RobotModel(inertia_scale=model_scale), gains,
-                                        kind=controller, reach=reach)
+                                        kind=controller, reach=reach, **extra)
     if controller.startswith('tsid-'):
         opts = dict(kp_posture=0.0)
         opts.update(tsid_options or {})
@@ -101,7 +103,7 @@ def _tick_recorder(ctl, is_tsid, goal_p, goal_q, n, model):
 
 def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0,
              disturbance=False, after_s=2.0, tsid_options=None, trace=False, reach='paper',
-             qd0=None, t0=0.0):
+             qd0=None, t0=0.0, singular_phase=None):
     """One reach from (q0, qd0: default rest) at the World time t0 to goal = (p, Q wxyz), the
     goal at t0, for t_s + after_s (``closed_loop.run``).
 
@@ -113,7 +115,8 @@ def simulate(q0, goal, controller='stc', gains='paper', t_s=4.0, model_scale=1.0
     goal_p = np.asarray(goal[0], float)
     goal_q = np.asarray(goal[1], float)
     goal_q = goal_q / np.linalg.norm(goal_q)
-    ctl = make_controller(controller, gains, t_s, model_scale, tsid_options, reach)
+    ctl = make_controller(controller, gains, t_s, model_scale, tsid_options, reach,
+                          singular_phase)
     is_tsid = controller.startswith('tsid-')
     model = true_model()
     n = int(round((t_s + after_s) / PERIOD_S))
@@ -151,7 +154,8 @@ def rerun(row, trace=True):
     return simulate(row['q_start'], (row['goal_p'], row['goal_q']), row['controller'],
                     row.get('gains') or 'paper', row['t_s'], row['model_scale'],
                     row['disturbance'], row['after_s'], trace=trace,
-                    reach=row.get('reach') or 'paper', qd0=row['qd_start'], t0=row['t0'])
+                    reach=row.get('reach') or 'paper', qd0=row['qd_start'], t0=row['t0'],
+                    singular_phase=row.get('singular_phase'))
 
 
 def plan_figures(plan):

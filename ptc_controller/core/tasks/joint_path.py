@@ -31,12 +31,19 @@ the 6 task rows no longer fix the motion, and the damped pose level lets the rob
 its weak directions. Since the pose references are this path's image (below), the path
 level alone then describes the same motion without any singularity (joint space has none):
   - 'demote_direction' (default, ``DirectionDemotion``): only the pose level's weak
-    directions give way: its rows are taken in the left singular basis of J (without the
-    joints that the limit and speed rows hold) and a row fades out as its singular value
-    falls through (0.02, 0.06) or its eigenvalue of J A^-1 J^T through (2 eps, eps), so the
-    STC keeps the regular directions and the path level below fills the weak ones (session 4
-    used the eigenbasis of J A^-1 J^T alone, whose weak eigenvalue crosses its band in one
-    tick at the tool-vertical singularity: see the class);
+    directions give way: its rows are taken in the eigenbasis of J A^-1 J^T and the row of
+    eigenvalue lambda_k gets the activation posture_weight(lambda_k, eps), so the STC keeps
+    the regular directions and the path level below fills the weak ones. Known defect
+    (session 5): at the tool-vertical singularity the weak eigenvalue (~170 sigma^2, the
+    light wrist) crosses [eps, 2 eps] within one 2 ms tick, and arm_joint_5 can take 13-100
+    rad/s for a few ticks (sweep chain 8 link 3, nominal, t_s = 4 s: 13.3 rad/s);
+  - 'demote_kinematic' (``KinematicDemotion``, session 5, selectable): the same hand-over,
+    with the rows in J's singular basis faded by their singular value over (0.02, 0.06)
+    (see the class). It fixes that crossing (0.98 rad/s) but not as the default: in the full
+    sweep it lowered the nominal cells (t_s = 2 s 73 -> 67 %, t_s = 4 s above pi/2 0 -> 3 %:
+    near-singular starts, where rows that are not J A^-1 J^T-orthogonal leave a damped
+    remainder) while under model error it removed the crossings (chained, t_s >= 2 s: 1-3 %
+    -> 0 %); README "Random reaches" has both sweeps;
   - 'demote' (``PathDemotion``): the whole *pose* level's weight is posture_weight(lambda,
     eps): 1 above 2 eps, 0 (floored at DEMOTED_WEIGHT) at eps, C2 in between; the torque is the
     blend of the solutions with and without the pose level (level_stack.py), so in the
@@ -91,7 +98,7 @@ from ptc_controller.core.tasks.posture import posture_weight
 from ptc_controller.core.tbg import TimeBaseGenerator
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-SINGULAR_PHASES = ('demote', 'demote_direction', 'release', 'none')
+SINGULAR_PHASES = ('demote', 'demote_direction', 'demote_kinematic', 'release', 'none')
 INTEGRAL_LIMIT = 0.05    # rad s, per joint: the path level's integral term's clamp
 # the demoted pose level keeps this weight (not 0) so that it is still solved and its
 # conditioning, which decides when it comes back, is measured every tick
@@ -344,7 +351,46 @@ class PathDemotion:
 
 class DirectionDemotion:
     """Singular phase ``'demote_direction'`` (module docstring), the pose task's ``demotion``:
-    only the pose level's weak directions give way, measured *kinematically*.
+    only the pose level's weak directions give way. Near a singularity (the previous tick's
+    smallest eigenvalue below GATE eps) the level's rows are rotated into the eigenbasis U of
+    G = J A^-1 J^T (the pose level's matrix before the limit rows), u -> U^T u, and the row of
+    eigenvalue lambda_k gets the activation posture_weight(lambda_k, eps) (level_stack.py's
+    continuous inverse: absent at eps, full from 2 eps); the other directions keep the STC
+    law, the weak ones are left to the path level below. ``to_task`` rotates the achieved
+    task acceleration back for the law's anti-windup."""
+
+    GATE = 4.0
+
+    def __init__(self, pose_reference, pose, eps):
+        self.pose_reference, self.pose, self.eps = pose_reference, pose, float(eps)
+        self.U = None                # rotation of the last level (None: rows as e_r's)
+        self.lam_min = np.inf        # smallest eigenvalue of G measured here last tick
+
+    def _near_singular(self):
+        report = self.pose.report
+        lam = np.inf if report is None or self.U is not None else report.min_eigenvalue
+        return min(lam, self.lam_min) < self.GATE * self.eps
+
+    def level(self, pose, u, terms):
+        self.U = None
+        if not self.pose_reference.active or not self._near_singular():
+            self.lam_min = np.inf
+            return Level(pose.J.T, u, drift=pose.Jdot_qd)
+        Jt = pose.J.T
+        lam, U = np.linalg.eigh(Jt.T @ np.linalg.solve(terms.A, Jt))
+        self.lam_min = float(lam[0])
+        self.U = U
+        act = np.array([posture_weight(float(v), self.eps) for v in lam])
+        return Level(Jt @ U, u @ U, drift=pose.Jdot_qd @ U, activation=act)
+
+    def to_task(self, achieved):
+        return achieved if self.U is None else self.U @ achieved
+
+
+class KinematicDemotion:
+    """Singular phase ``'demote_kinematic'`` (module docstring; session 5, selectable, not the
+    default), the pose task's ``demotion``: only the pose level's weak directions give way,
+    measured *kinematically*.
 
     Each tick (while the pose references are the path's image) the level's rows are taken in
     the left singular basis U of J_k, the pose Jacobian with the column of every joint that
