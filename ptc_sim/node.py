@@ -44,6 +44,7 @@ from ptc_msgs_py.rosnode import StopFlag, Throttle, non_ros_args, ros_context
 from ptc_msgs_py.tickstats import TickStats
 from ptc_sim.brake import HoldingBrake
 from ptc_sim.hold import HeldState
+from ptc_sim import parameters as sim_params
 from ptc_sim.world import PaperDisturbance, World
 
 MARKER_PERIOD = 0.04      # s of sim time: 25 Hz 3-D view
@@ -78,43 +79,43 @@ class SimConfig:
     rt_priority: int = 0
     cpu: int | None = None
 
-    @classmethod
-    def from_args(cls, ns):
-        """From argparse's Namespace (the fields of the same names)."""
-        return cls(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)})
-
 
 def parse_args(argv):
     """The command line -> SimConfig."""
     ap = argparse.ArgumentParser(prog='ptc sim', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--case', type=int, choices=(1, 2, 3), default=1,
+    # None = not given: the ROS parameter (sim_params) or SimConfig's default decides
+    ap.add_argument('--case', type=int, choices=(1, 2, 3), default=None,
                     help="start in Table 1's case N (default 1)")
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument('--lockstep', dest='mode', action='store_const', const='lockstep')
     mode.add_argument('--realtime', dest='mode', action='store_const', const='realtime')
-    ap.set_defaults(mode='realtime')
-    ap.add_argument('--disturbance', action='store_true',
+    ap.set_defaults(mode=None)
+    ap.add_argument('--disturbance', action='store_true', default=None,
                     help="apply the paper's 2 sin(t) N force at the end effector "
                          '(each world-axis component, see ptc_sim.world.PaperDisturbance)')
     ap.add_argument('--gui', action='store_true', help='open the PyBullet GUI')
-    ap.add_argument('--rate', type=float, default=500.0, help='physics and state rate [Hz]')
-    ap.add_argument('--torque-limit', type=float, default=TORQUE_LIMIT_NM,
+    ap.add_argument('--rate', type=float, default=None, help='physics and state rate [Hz]')
+    ap.add_argument('--torque-limit', type=float, default=None,
                     help='actuator torque limit [Nm] applied to all 9 actuators (paper: 20)')
-    ap.add_argument('--command-timeout', type=float, default=0.05,
+    ap.add_argument('--command-timeout', type=float, default=None,
                     help='sim seconds without a command before braking')
-    ap.add_argument('--lockstep-timeout', type=float, default=0.1,
+    ap.add_argument('--lockstep-timeout', type=float, default=None,
                     help='wall seconds to wait for the answering command in lockstep')
-    ap.add_argument('--hold-until-goal', action='store_true',
+    ap.add_argument('--hold-until-goal', action='store_true', default=None,
                     help='lockstep: do not advance time before the controller accepted a goal '
                          "(the reach then starts at t = 0 from the case's start, as in the paper)")
-    ap.add_argument('--duration', type=float, default=float('inf'),
+    ap.add_argument('--duration', type=float, default=None,
                     help='stop after this many sim seconds (default: run until signalled)')
     add_loop_arguments(ap, 'cdr = /clock, /joint_states, /ptc/applied_torque published as '
                            'pre-serialized templates (default); rclpy = message objects')
     # the standard ROS arguments (--ros-args ... [--]) anywhere on the line are rclpy's
-    # (launch_ros appends ``--ros-args -r __node:=NAME``): argparse sees the rest only
-    return SimConfig.from_args(ap.parse_args(non_ros_args(argv)))
+    # (launch_ros appends ``--ros-args -r __node:=NAME``) and sim_params' (-p,
+    # --params-file: read here, before rclpy.init); argparse sees the rest only
+    options = vars(ap.parse_args(non_ros_args(argv)))
+    defaults = {name: getattr(SimConfig, name) for name in sim_params.PARAMETERS}
+    given = {name: options.pop(name) for name in sim_params.PARAMETERS}
+    return SimConfig(**options, **sim_params.resolve(defaults, given, argv))
 
 
 class SimNode:
@@ -385,13 +386,18 @@ def make_world(config):
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    config = parse_args(argv)
+    try:
+        config = parse_args(argv)
+    except ValueError as exc:     # before rclpy.init: a bad value never joins the graph
+        print(f'ptc sim: refusing to start: {exc}', file=sys.stderr)
+        return 2
     stop = StopFlag().install()
     world = make_world(config)
     rt_note = apply_scheduling(config)
     # rcl takes its own arguments (remapping, node name, namespace, log level) from the line
     with ros_context('ptc_sim', args=['ptc_sim'] + argv) as node:
         sim = SimNode(node, world, config, fast_io=config.messages)
+        sim_params.declare(node, config)
         executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)
         waiter = WaitLoop(node, executor) if config.executor == 'waitset' else executor

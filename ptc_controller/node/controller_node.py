@@ -45,6 +45,7 @@ from ptc_controller.node.diagnostics import Diagnostics
 from ptc_controller.core.robot import ARM, REJECT_FACTOR, TORQUE_LIMIT_NM
 from ptc_controller.node.controller_cli import build_controller, parse_args
 from ptc_controller.node.goal_planner import GIL_SWITCH_S, PlannerFailure, make_planner
+from ptc_controller.node.parameters import LiveParameters
 from ptc_msgs_py import topics as T
 from ptc_msgs_py.conversions import (InvalidMessage, fill_pose, goal_from_msg, named_vector,
                                      stamp_to_sec)
@@ -102,6 +103,7 @@ class ControllerNode:
         node.create_subscription(PoseStamped, topics['goal'], self.on_goal, T.qos(T.GOAL))
         node.create_subscription(Clock, T.CLOCK.name, self.on_clock, T.qos(T.CLOCK))
         self.pending_goal = None
+        self.live = None                # parameters.LiveParameters: a new t_s at the next goal
         self.last_t = None
         self.ticks = 0
         self.every = max(1, int(diagnostics_every))
@@ -281,12 +283,18 @@ class ControllerNode:
         goal = self.take_pending_goal(q)
         if goal is None:
             return
+        self.switch_settings()
         position, quat = goal
         t_f = self.controller.set_goal(t, position, quat)
         line = self._accepted_line(t, position, quat, t_f)
         self.goal_status.accepted(self.goal_msg, t, t_f, line)
         self.pub_goal.publish(fill_pose(PoseStamped(), t, position, quat))
         self.node.get_logger().info(line)
+
+    def switch_settings(self):
+        """A goal is being taken: a t_s set since the last one applies from here."""
+        if self.live is not None:
+            self.live.switch()
 
     @staticmethod
     def _accepted_line(t, position, quat, t_f, note=''):
@@ -303,6 +311,7 @@ class ControllerNode:
             if self.planner.pending and self.planning_msg is not None:
                 self.goal_status.rejected(self.planning_msg, t, 'superseded by a newer goal '
                                           'while being planned')
+            self.switch_settings()
             self.planning_msg = self.goal_msg
             self.planner.submit(goal + (self.goal_recv_ns,), *goal, q, qd)
         done = self.planner.take()
@@ -373,10 +382,8 @@ def main(argv=None) -> int:
     args, ros_args = parse_args(sys.argv[1:] if argv is None else argv, __doc__)
     stop = StopFlag().install()
     try:
-        if not (np.isfinite(args.torque_limit) and args.torque_limit > 0.0):
-            raise ValueError(f'--torque-limit must be a finite number > 0 N m, got '
-                             f'{args.torque_limit!r}')
-        settings, controller = build_controller(args)
+        # every value checked here, before rclpy.init: a bad one never joins the graph
+        settings, controller = build_controller(args, ros_args)
     except (ValueError, FileNotFoundError) as exc:
         print(f'ptc controller: refusing to start: {exc}', file=sys.stderr)
         return 2
@@ -385,9 +392,10 @@ def main(argv=None) -> int:
         sys.setswitchinterval(GIL_SWITCH_S)
     with ros_context('ptc_controller', args=['ptc_controller'] + ros_args,
                      parameter_overrides=[Parameter('use_sim_time', value=True)]) as node:
-        ctl = ControllerNode(node, controller, settings, args.diagnostics_every, args.stats,
-                             fast_io=args.messages, torque_limit=args.torque_limit,
-                             planner=args.planner)
+        ctl = ControllerNode(node, controller, settings, settings.diagnostics_every,
+                             args.stats, fast_io=args.messages,
+                             torque_limit=settings.torque_limit, planner=args.planner)
+        ctl.live = LiveParameters(ctl)
         executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)
         spin = make_spin(node, executor, args, settings)
@@ -410,5 +418,6 @@ def main(argv=None) -> int:
                                  planner=getattr(ctl.planner, 'kind', None)))
         if ctl.planner is not None:
             ctl.planner.close()
+        ctl.live.close()
         executor.shutdown(timeout_sec=1.0)
     return 0

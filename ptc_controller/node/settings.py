@@ -1,20 +1,36 @@
-"""The controller node's settings: config/controller.yaml merged with command-line overrides,
-validated before the node joins the graph."""
+"""The controller node's settings: config/controller.yaml (a ``ros__parameters`` file) merged
+with the ROS parameter sources of the command line (``--params-file``, ``-p``) and then the
+``ptc controller`` options, validated before the node joins the graph.
+
+The ROS parameter names are the flat names of that file: ``t_s``, ``topics.goal``, ...,
+``gain_overrides.<Gains field>`` (any field of core/gains.Gains but t_s; replaces the gain
+set's value). Every problem is a ValueError naming the parameter.
+"""
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from ptc_controller.core import paths
 from ptc_controller.core.robot import ACTUATOR_NAMES
 from ptc_controller.core.controller import REACH_MODES
-from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, read_yaml, load_gain_set
-from ptc_controller.core.robot import JOINT_NAMES
+from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, load_gain_set, with_gains
+from ptc_controller.core.robot import JOINT_NAMES, TORQUE_LIMIT_NM
+from ptc_msgs_py.params import read_params_file
+
+NODE = 'ptc_controller'
 
 TOPIC_KEYS = ('joint_states', 'commands', 'goal')
 # goal-aware reach: 'rated' = the arm joints' rated-speed rows (core/tasks/joint_speed.py; a
 # goal infeasible within t_s then arrives late), 'unlimited' = none (on time, above the
 # rating; not 'off': YAML reads that as false)
 SPEED_LIMITS = ('rated', 'unlimited')
+GAIN_OVERRIDE = 'gain_overrides.'
+TUNABLE_GAINS = tuple(f.name for f in fields(Gains) if f.name != 't_s')
+# every parameter name the node knows (use_sim_time: rclpy's own; the node forces it true)
+PARAMETERS = (('controller', 'reach', 'speed_limit', 'gains', 't_s', 'model_scale',
+               'torque_limit', 'posture', 'diagnostics_every', 'joint_names', 'actuator_names',
+               'use_sim_time') + tuple(f'topics.{k}' for k in TOPIC_KEYS)
+              + tuple(GAIN_OVERRIDE + k for k in TUNABLE_GAINS))
 
 
 @dataclass(frozen=True)
@@ -31,6 +47,10 @@ class Settings:
     params_path: Path = None
     reach: str = 'goal_aware'
     speed_limit: str = 'rated'
+    torque_limit: float = TORQUE_LIMIT_NM
+    posture: bool = True
+    diagnostics_every: int = 1
+    gain_overrides: dict = field(default_factory=dict)   # {Gains field: value} given
     extra: dict = field(default_factory=dict)
 
     @property
@@ -40,45 +60,87 @@ class Settings:
 
 def _check_names(key, value, expected):
     if not isinstance(value, (list, tuple)) or tuple(value) != tuple(expected):
-        raise ValueError(f'controller.yaml: {key} must be exactly {list(expected)} '
-                         f'(this order), got {value!r}')
+        raise ValueError(f'{key} must be exactly {list(expected)} (this order), got {value!r}')
     return tuple(value)
 
 
+def _choice(key, value, allowed):
+    if value not in allowed:
+        raise ValueError(f'{key} must be one of {allowed}, got {value!r}')
+    return value
+
+
+def _positive(key, value, unit=''):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{key} must be a finite number > 0{unit}, got {value!r}')
+    return float(value)
+
+
+def read_parameters(path, fqn='/' + NODE):
+    """The flat {name: value} of a controller ``ros__parameters`` file (ValueError if it has
+    no entry for the node)."""
+    data = read_params_file(path, fqn)
+    if not data:
+        raise ValueError(f'{path}: no ros__parameters for {fqn} (expected '
+                         f'{NODE}: {{ros__parameters: {{...}}}})')
+    return data
+
+
+def merge_sources(base, sources):
+    """``base`` updated by each (source, {name: value}) in order; unknown names refused."""
+    merged = dict(base)
+    for source, values in sources:
+        unknown = sorted(set(values) - set(PARAMETERS))
+        if unknown:
+            raise ValueError(f'{source}: unknown parameter(s) {unknown}; known: '
+                             f'{sorted(PARAMETERS)}')
+        merged.update(values)
+    return merged
+
+
 def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None,
-                  reach=None, speed_limit=None):
-    """controller.yaml merged with command-line overrides (None = keep the file's value)."""
+                  reach=None, speed_limit=None, torque_limit=None, posture=None,
+                  diagnostics_every=None, sources=(), fqn='/' + NODE):
+    """controller.yaml (or ``params_file``), then ``sources`` [(source, {name: value})] (the
+    command line's --params-file / -p), then the keyword overrides (None = keep)."""
     path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
-    data = read_yaml(path)
-    allowed = {'controller', 'gains', 't_s', 'model_scale', 'topics', 'joint_names',
-               'actuator_names', 'reach', 'speed_limit'}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ValueError(f'{path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
-    kind = controller if controller is not None else data.get('controller', 'stc')
-    if kind not in CONTROLLER_KINDS:
-        raise ValueError(f'controller must be one of {CONTROLLER_KINDS}, got {kind!r}')
-    reach = reach if reach is not None else data.get('reach', 'goal_aware')
-    if reach not in REACH_MODES:
-        raise ValueError(f'reach must be one of {REACH_MODES}, got {reach!r}')
-    speed = speed_limit if speed_limit is not None else data.get('speed_limit', 'rated')
-    if speed not in SPEED_LIMITS:
-        raise ValueError(f'speed_limit must be one of {SPEED_LIMITS}, got {speed!r}')
-    scale = model_scale if model_scale is not None else data.get('model_scale', 1.0)
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (
-            math.isfinite(scale) and scale > 0.0):
-        raise ValueError(f'model_scale must be a finite number > 0, got {scale!r}')
-    t_s = t_s if t_s is not None else data.get('t_s', Gains.t_s)
-    gains_name = gains if gains is not None else data.get('gains', 'paper')
-    gain_set = load_gain_set(gains_name, t_s=t_s, params_file=path)
-    topics = data.get('topics', {})
-    if not isinstance(topics, dict) or sorted(topics) != sorted(TOPIC_KEYS):
-        raise ValueError(f'{path}: topics must give exactly {list(TOPIC_KEYS)}, got {topics!r}')
+    data = merge_sources({}, [(str(path), read_parameters(path, fqn))] + list(sources))
+    cli = dict(controller=controller, gains=gains, model_scale=model_scale, t_s=t_s,
+               reach=reach, speed_limit=speed_limit, torque_limit=torque_limit,
+               posture=posture, diagnostics_every=diagnostics_every)
+    data.update({k: v for k, v in cli.items() if v is not None})
+    return _validated(data, path)
+
+
+def _validated(data, path):
+    """Settings from the merged flat parameters (every value checked, named)."""
+    kind = _choice('controller', data.get('controller', 'stc'), CONTROLLER_KINDS)
+    reach = _choice('reach', data.get('reach', 'goal_aware'), REACH_MODES)
+    speed = _choice('speed_limit', data.get('speed_limit', 'rated'), SPEED_LIMITS)
+    scale = _positive('model_scale', data.get('model_scale', 1.0))
+    torque = _positive('torque_limit', data.get('torque_limit', TORQUE_LIMIT_NM), ' N m')
+    posture = data.get('posture', True)
+    if not isinstance(posture, bool):
+        raise ValueError(f'posture must be true or false, got {posture!r}')
+    every = data.get('diagnostics_every', 1)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ValueError(f'diagnostics_every must be an integer >= 1, got {every!r}')
+    gains_name = data.get('gains', 'paper')
+    gain_set = load_gain_set(gains_name, t_s=data.get('t_s', Gains.t_s), params_file=path)
+    overrides = {k[len(GAIN_OVERRIDE):]: v for k, v in data.items()
+                 if k.startswith(GAIN_OVERRIDE)}
+    try:
+        gain_values = with_gains(gain_set.gains, **overrides)
+    except ValueError as exc:
+        raise ValueError(f'gain_overrides: {exc}') from None
+    topics = {k: data.get(f'topics.{k}') for k in TOPIC_KEYS}
     for key, name in topics.items():
         if not isinstance(name, str) or not name.startswith('/'):
-            raise ValueError(f'{path}: topics.{key} must be an absolute topic name, got {name!r}')
+            raise ValueError(f'topics.{key} must be an absolute topic name, got {name!r}')
     joints = _check_names('joint_names', data.get('joint_names', list(JOINT_NAMES)), JOINT_NAMES)
     acts = _check_names('actuator_names', data.get('actuator_names', list(ACTUATOR_NAMES)),
                         ACTUATOR_NAMES)
-    return Settings(kind, str(gains_name), gain_set.gains, float(scale), dict(topics), joints,
-                    acts, gain_set.path, gain_set.provenance, path, reach, speed)
+    return Settings(kind, str(gains_name), gain_values, scale, topics, joints, acts,
+                    gain_set.path, gain_set.provenance, path, reach, speed, torque, posture,
+                    every, overrides)

@@ -17,6 +17,7 @@ from ptc_controller.core import cases
 from ptc_controller.core import gains as params
 from ptc_controller.core import paths
 from ptc_controller.core.controller import REACH_MODES
+from ptc_controller.node.settings import read_parameters
 from ptc_controller.tools import launcher as launch
 from ptc_controller.tools import metrics
 from ptc_controller.tools.stack import START_TIMEOUT_S, Scenario, Stack
@@ -167,7 +168,7 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     a = parse_args(sys.argv[1:] if argv is None else argv)
-    reach = a.reach or params.read_yaml(paths.config_path('controller.yaml')).get(
+    reach = a.reach or read_parameters(paths.config_path('controller.yaml')).get(
         'reach', 'goal_aware')                     # recorded and passed explicitly
     sc = Scenario(case=a.case, controller=a.controller, gains=a.gains, reach=reach,
                   model_scale=a.model_scale, disturbance=a.disturbance, t_s=a.t_s,
