@@ -11,6 +11,7 @@ import time
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.utilities import remove_ros_args
 
 LOG_THROTTLE = 2.0  # wall seconds between repeated warnings of one kind
@@ -39,8 +40,12 @@ class StopFlag:
 def non_ros_args(argv):
     """``argv`` without the standard ROS arguments (``--ros-args ... [--]``, anywhere on the
     line: launch_ros appends ``--ros-args -r __node:=NAME``), for the node's own argparse;
-    rcl takes those from the whole line (``ros_context(args=[name] + argv)``)."""
-    return remove_ros_args(['ptc'] + list(argv))[1:]
+    rcl takes those from the whole line (``ros_context(args=[name] + argv)``). Malformed
+    ROS arguments raise ValueError with rcl's reason (a node refuses to start with it)."""
+    try:
+        return remove_ros_args(['ptc'] + list(argv))[1:]
+    except _rclpy.RCLInvalidROSArgsError as exc:
+        raise ValueError(str(exc).split(', at /')[0]) from None
 
 
 @contextlib.contextmanager

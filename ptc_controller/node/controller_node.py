@@ -379,9 +379,9 @@ def make_spin(node, executor, args, settings):
 
 
 def main(argv=None) -> int:
-    args, ros_args = parse_args(sys.argv[1:] if argv is None else argv, __doc__)
     stop = StopFlag().install()
     try:
+        args, ros_args = parse_args(sys.argv[1:] if argv is None else argv, __doc__)
         # every value checked here, before rclpy.init: a bad one never joins the graph
         settings, controller = build_controller(args, ros_args)
     except (ValueError, FileNotFoundError) as exc:

@@ -47,8 +47,13 @@ def test_settings_validation(tmp_path):
         node_settings.load_settings(controller='lqr')
     with pytest.raises(ValueError, match='model_scale'):
         node_settings.load_settings(model_scale=-0.8)
-    with pytest.raises(ValueError, match='unknown key'):
-        node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + 'gain: 3\n'))
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['gain'\]"):
+        node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + '    gain: 3\n'))
+    with pytest.raises(ValueError, match="entry 'gain' must be exactly"):   # not a node entry
+        node_settings.load_settings(params_file=write(tmp_path, 'c4.yaml', base + 'gain: 3\n'))
+    with pytest.raises(ValueError, match='no ros__parameters for /ptc_controller'):
+        node_settings.load_settings(params_file=write(tmp_path, 'c5.yaml', base.replace(
+            'ptc_controller:', 'ptc_sim:')))
     g = write(tmp_path, 'gains_x.yaml', 'name: x\nk2: -6\n')
     with pytest.raises(ValueError, match='k2'):
         params.load_gains(str(g))

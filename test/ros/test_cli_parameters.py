@@ -1,5 +1,7 @@
 """README "Controller parameters": ``ptc controller`` with a bad parameter prints
-``refusing to start: <what>`` and exits 2 *before joining the graph*.
+``refusing to start: <what>`` and exits 2 *before joining the graph*, whether the value comes
+from ``--params`` (the base ros__parameters file), ``--ros-args --params-file FILE``,
+``--ros-args -p name:=value`` or an option.
 
 Two witnesses that the refusal comes before rcl is initialised: (1) run on this test run's
 real domain while a probe watches the graph: no ``ptc_controller`` node ever appears; (2) run
@@ -24,12 +26,13 @@ TIMEOUT_S = 120.0
 def bad_runs(tmp_path):
     """{words expected after 'refusing to start:': controller arguments}."""
     base = yaml.safe_load(paths.config_path('controller.yaml').read_text())
+    base = base['ptc_controller']['ros__parameters']
     gains = yaml.safe_load(paths.config_path('gains_paper.yaml').read_text())
 
-    def params(name, data):
+    def params(name, data, flag='--params'):
         path = tmp_path / name
-        path.write_text(yaml.safe_dump(data))
-        return ['--params', path]
+        path.write_text(yaml.safe_dump({'ptc_controller': {'ros__parameters': data}}))
+        return [flag, path]
 
     def gain_file(name, **override):
         path = tmp_path / f'gains_{name}.yaml'
@@ -42,15 +45,25 @@ def bad_runs(tmp_path):
                                               list(reversed(base['joint_names']))}),
         'actuator_names': params('actuators.yaml', {**base, 'actuator_names':
                                                     list(reversed(base['actuator_names']))}),
-        "unknown key(s) ['kp_unknown']": params('unknown.yaml', {**base, 'kp_unknown': 1.0}),
+        "unknown parameter(s) ['kp_unknown']": params('unknown.yaml',
+                                                     {**base, 'kp_unknown': 1.0}),
+        # the ROS parameter sources, read before rclpy.init (ptc_msgs_py/params.py)
+        "overlay.yaml: unknown parameter(s) ['t_ss']": ['--ros-args'] + params(
+            'overlay.yaml', {'t_s': 2.0, 't_ss': 3.0}, '--params-file'),
+        "-p: unknown parameter(s) ['t_ss']": ['--ros-args', '-p', 't_ss:=3.0'],
+        'gain_overrides: gains.k1 must be finite and >= 0, got -8.0': [
+            '--ros-args', '-p', 'gain_overrides.k1:=-8.0'],
+        'diagnostics_every must be an integer >= 1, got 0': [
+            '--ros-args', '-p', 'diagnostics_every:=0'],
+        "Couldn't parse parameter override rule: '-p t_s=3.0'": ['--ros-args', '-p', 't_s=3.0'],
         'gains.k1 must be finite and >= 0, got -8': gain_file('neg', k1=-8.0),
         'gains.k2 must be finite and >= 0, got nan': gain_file('nan', k2=math.nan),
         'gains.k_fr must be finite and >= 0, got inf': gain_file('inf', k_fr=math.inf),
         'gains.t_s': params('ts.yaml', {**base, 't_s': 0.0}),
         'model_scale': ['--model-scale', '0'],
-        '--torque-limit must be a finite number > 0 N m, got nan': ['--torque-limit', 'nan'],
-        '--torque-limit must be a finite number > 0 N m, got 0.0': ['--torque-limit', '0'],
-        '--torque-limit must be a finite number > 0 N m, got -5.0': ['--torque-limit', '-5'],
+        'torque_limit must be a finite number > 0 N m, got nan': ['--torque-limit', 'nan'],
+        'torque_limit must be a finite number > 0 N m, got 0.0': ['--torque-limit', '0'],
+        'torque_limit must be a finite number > 0 N m, got -5.0': ['--torque-limit', '-5'],
         'not found': ['--gains', 'no_such_set'],
     }
 

@@ -345,10 +345,12 @@ GAIN_KEYS = ['k_fr', 'k1', 'k2', 'kp_limit', 'buffer_fraction', 'tbg_degree',
 def load_fuzzed(tmp_path_factory, controller, gains):
     d = tmp_path_factory.mktemp('params')
     base = yaml.safe_load(open(params.paths.config_path('controller.yaml')))
+    base = base['ptc_controller']['ros__parameters']
     g = d / 'gains_fuzz.yaml'
     g.write_text(yaml.safe_dump(gains))
     data = {**base, 'gains': str(g), **controller}
-    (d / 'controller.yaml').write_text(yaml.safe_dump(data))
+    (d / 'controller.yaml').write_text(yaml.safe_dump({'ptc_controller':
+                                                       {'ros__parameters': data}}))
     return node_settings.load_settings(params_file=d / 'controller.yaml')
 
 

@@ -1,0 +1,158 @@
+"""The controller's ROS 2 parameters in the graph (issue 14 item 2; README "Parameters"): a
+real ``ptc controller`` on this run's isolated domain, asked through rclpy's parameter client
+(the services ``ros2 param`` uses): list, get, set (t_s live, from the next goal; bad values
+and read-only ones refused with the reason, nothing changed), describe; and the start-up
+sources ``--params-file`` and ``-p``. Refusals at start: test_cli_parameters.py."""
+import re
+
+import pytest
+import yaml
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+
+from node_support import lines, run_cli
+from rosutil import PTC, wait_for
+from ptc_controller.core import cases, paths
+from ptc_msgs_py import topics as T
+
+START_S = 120.0          # a controller's start on 2 loaded cores (model, planner worker)
+CONTRACT = ('t_s', 'controller', 'gains', 'model_scale', 'torque_limit', 'posture',
+            'diagnostics_every', 'gain_overrides.k_fr', 'gain_overrides.k1',
+            'gain_overrides.k2', 'gain_overrides.pd_kp', 'gain_overrides.pd_kd',
+            'gain_overrides.damping_threshold', 'reach', 'speed_limit', 'topics.joint_states',
+            'topics.commands', 'topics.goal', 'joint_names', 'actuator_names')
+
+
+def yaml_parameters():
+    """The installed controller.yaml's ros__parameters, flat (``topics.goal``)."""
+    data = yaml.safe_load(paths.config_path('controller.yaml').read_text())
+    flat = {}
+    for key, value in data['ptc_controller']['ros__parameters'].items():
+        if isinstance(value, dict):
+            flat.update({f'{key}.{k}': v for k, v in value.items()})
+        else:
+            flat[key] = value
+    return flat
+
+
+class Params:
+    """Synchronous calls of an AsyncParameterClient on the probe's (spinning) node."""
+
+    def __init__(self, probe, child, node='ptc_controller'):
+        self.child = child
+        self.client = AsyncParameterClient(probe.node, node)
+        assert self.client.wait_for_services(START_S), 'no parameter services'
+        # the services come with the node; the parameters right after: wait for them
+        wait_for(lambda: 't_s' in self.names(), START_S, 'the declared parameters',
+                 interval=0.2, alive=[child])
+
+    def _result(self, future, what):
+        wait_for(future.done, 30, what, alive=[self.child])
+        return future.result()
+
+    def names(self):
+        return list(self._result(self.client.list_parameters(), 'list').result.names)
+
+    def get(self, *names):
+        values = self._result(self.client.get_parameters(list(names)), 'get').values
+        return [parameter_value_to_python(v) for v in values]
+
+    def set(self, name, value):
+        return self._result(self.client.set_parameters([Parameter(name, value=value)]),
+                            'set').results[0]
+
+    def describe(self, name):
+        return self._result(self.client.describe_parameters([name]), 'describe').descriptors[0]
+
+
+def test_list_get_set_describe(children, probe):
+    ctl = children.start([PTC, 'controller', '--reach', 'paper'], 'controller')
+    p = Params(probe, ctl)
+    names = p.names()
+    assert set(CONTRACT) <= set(names), sorted(set(CONTRACT) - set(names))
+    expected = yaml_parameters()
+    assert dict(zip(expected, p.get(*expected))) == {**expected, 'reach': 'paper'}
+    assert p.get('gain_overrides.k1') == [[8.0] * 6]      # the paper set's, in use
+    # a valid t_s: accepted, said, and it is the value from now on
+    ok = p.set('t_s', 2.0)
+    assert ok.successful, ok.reason
+    wait_for(lambda: lines(ctl, 't_s = 2.0 s from the next goal'), 30, 'the t_s log line',
+             alive=[ctl])
+    assert p.get('t_s') == [2.0]
+    # out of the descriptor's range (rclpy), or refused by the Gains check (t_s > 0)
+    for bad, reason in ((-1.0, 'out of range'), (0.0, 'gains.t_s must be > 0 s, got 0.0')):
+        r = p.set('t_s', bad)
+        assert not r.successful and reason in r.reason, (bad, r.reason)
+    assert p.get('t_s') == [2.0]
+    # read-only: refused by rclpy, unchanged
+    for name, value in (('controller', 'pd'), ('gains', 'derived'), ('model_scale', 0.8)):
+        r = p.set(name, value)
+        assert not r.successful and 'read-only' in r.reason, (name, r.reason)
+    assert p.get('controller', 'gains', 'model_scale') == ['stc', 'paper', 1.0]
+    d = p.describe('t_s')
+    assert not d.read_only and 'next goal' in d.description
+    assert d.floating_point_range[0].from_value == 0.0
+    d = p.describe('diagnostics_every')
+    assert d.read_only and d.integer_range[0].from_value == 1
+    assert p.describe('controller').additional_constraints == 'stc | pd'
+    assert ctl.stop() == 0
+
+
+@pytest.mark.parametrize('how', ['params-file', 'p'])
+def test_start_sources_take_effect(how, tmp_path, children, probe):
+    """``--ros-args --params-file F`` (t_s 2.0) and ``-p t_s:=3.0``; options still win."""
+    if how == 'params-file':
+        f = tmp_path / 'ts.yaml'
+        f.write_text(yaml.safe_dump({'ptc_controller': {'ros__parameters': {
+            't_s': 2.0, 'gain_overrides': {'k1': 9.0}}}}))
+        args, t_s = ['--ros-args', '--params-file', f, '--', '--model-scale', '0.9'], 2.0
+    else:
+        args, t_s = ['--model-scale', '0.9', '--ros-args', '-p', 't_s:=3.0',
+                     '-p', 'gain_overrides.k1:=9.0', '-p', 'model_scale:=0.5'], 3.0
+    ctl = children.start([PTC, 'controller', '--reach', 'paper', *args], 'controller')
+    p = Params(probe, ctl)
+    assert p.get('t_s', 'gain_overrides.k1', 'model_scale') == [t_s, [9.0] * 6, 0.9]
+    wait_for(lambda: lines(ctl, f't_s={t_s} s'), 30, 'the start line', alive=[ctl])
+    assert ctl.stop() == 0
+
+
+WINDOW = re.compile(r'goal accepted at t=([\d.]+) s: .* window ends at t_f=([\d.]+) s')
+
+
+def windows(ctl):
+    return [(float(m.group(1)), float(m.group(2)))
+            for m in map(WINDOW.search, lines(ctl, 'goal accepted at')) if m]
+
+
+def send_goal(position, quat, env_timeout=120.0):
+    code, out, err = run_cli([PTC, 'goal', *map(str, position), *map(str, quat)], env_timeout)
+    assert code == 0, (out, err)
+
+
+def test_t_s_set_applies_from_the_next_goal(children, probe):
+    """Set mid-window: the running window keeps 4 s; the next goal's window is 2 s (the
+    default goal-aware reach: its planner is rebuilt for the new t_s too)."""
+    sim = children.start([PTC, 'sim', '--case', '1', '--lockstep'], 'sim')
+    ctl = children.start([PTC, 'controller'], 'controller')
+    probe.subscribe(T.WINDOW, keep='last')
+    p = Params(probe, ctl)
+    position, quat = cases.goal()
+    send_goal(position, quat)
+    wait_for(lambda: windows(ctl), 60, 'the first window', alive=[ctl, sim])
+    assert p.set('t_s', 2.0).successful
+    wait_for(lambda: lines(ctl, 't_s = 2.0 s from the next goal'), 30, 'the log line',
+             alive=[ctl])
+    (t_i, t_f), = windows(ctl)
+    assert t_f - t_i == pytest.approx(4.0, abs=1e-6)
+    # the running window's diagnostics (published after the set) keep its 4 s
+    seen = probe.count(T.WINDOW.name)
+    probe.wait_for_messages(T.WINDOW.name, seen + 10, 60, alive=[ctl, sim])
+    w = probe.latest(T.WINDOW.name).position
+    assert (w[0], w[1]) == pytest.approx((t_i, t_f), abs=1e-6)
+    second = (position[0], position[1], position[2] - 0.02)
+    send_goal(second, quat)
+    wait_for(lambda: len(windows(ctl)) == 2, 60, 'the second window', alive=[ctl, sim])
+    t_i2, t_f2 = windows(ctl)[1]
+    assert t_f2 - t_i2 == pytest.approx(2.0, abs=1e-6)
+    assert lines(ctl, 't_s = 2.0 s from this goal on')
+    assert ctl.stop() == 0 and sim.stop() == 0
