@@ -292,7 +292,7 @@ class ControllerNode:
         self.node.get_logger().info(line)
 
     def switch_settings(self):
-        """A goal is being taken: a t_s set since the last one applies from here."""
+        """A window starts: a t_s set since the last goal applies from here."""
         if self.live is not None:
             self.live.switch()
 
@@ -311,7 +311,8 @@ class ControllerNode:
             if self.planner.pending and self.planning_msg is not None:
                 self.goal_status.rejected(self.planning_msg, t, 'superseded by a newer goal '
                                           'while being planned')
-            self.switch_settings()
+            if self.live is not None:      # a t_s set since the last goal: its planner
+                self.live.switch_planner()
             self.planning_msg = self.goal_msg
             self.planner.submit(goal + (self.goal_recv_ns,), *goal, q, qd)
         done = self.planner.take()
@@ -343,6 +344,7 @@ class ControllerNode:
             log.warning(f'{plan.message}: {where}; keeping the previous goal')
             self.goal_status.rejected(msg, t, plan.message)
             return
+        self.switch_settings()
         t_f = self.controller.set_goal(t, position, quat, goal_configuration=plan)
         warned = not (plan.verdict == 'ok' and plan.feasible)
         model = self.controller.model

@@ -6,8 +6,8 @@ ParameterDescriptor. Only ``t_s`` may change at run time: the controller, its mo
 TBG and planner worker are built around the gains, so every other parameter is read-only
 (rclpy refuses a set). A new t_s is validated by the same Gains check as at start (a bad one
 is refused with the reason, nothing changes); a controller (and goal planner) for it is
-built at once and switched to when the next goal is taken, so a window that is running
-keeps the t_s it started with.
+built at once and switched to at the next goal (the planner when the goal is handed to it,
+the controller when its window starts), so a window that is running keeps its t_s.
 """
 from dataclasses import replace
 
@@ -112,15 +112,23 @@ class LiveParameters:
         self.next = (settings, controller, planner)
         self.log.info(f't_s = {t_s} s from the next goal')
 
+    def switch_planner(self):
+        """Goal-aware: a goal goes to the planner: the new t_s's planner plans it; the
+        controller keeps tracking the previous goal until the plan starts the window."""
+        if self.next is None or self.next[2] is None:
+            return
+        old, self.ctl.planner = self.ctl.planner, self.next[2]
+        self.next = self.next[:2] + (None,)
+        old.close()
+
     def switch(self):
-        """At a goal being taken: use the prepared controller (and planner), if any."""
+        """A window starts: use the prepared controller (and planner, if not yet)."""
         if self.next is None:
             return
-        ctl, old = self.ctl, self.ctl.planner
-        (ctl.settings, ctl.controller, ctl.planner), self.next = self.next, None
+        self.switch_planner()
+        ctl = self.ctl
+        (ctl.settings, ctl.controller, _), self.next = self.next, None
         ctl.t_s = ctl.settings.gains.t_s
-        if old is not None:
-            old.close()
         self.log.info(f't_s = {ctl.t_s} s from this goal on')
 
     def close(self):
