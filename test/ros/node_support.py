@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 
@@ -21,6 +22,11 @@ from ptc_controller.core.robot import JOINT_NAMES
 from ptc_msgs_py.conversions import stamp_to_sec
 
 ARM = tuple(f'arm_joint_{i}' for i in range(1, 6))
+REPO = Path(__file__).resolve().parents[2]
+# the real ros2 CLI (../shared/ros2cli, absent in a user's clone) and its cached venv
+ROS2CLI_BUILD = REPO.parent / 'shared' / 'ros2cli' / 'build.sh'
+ROS2CLI_VENV = Path(os.environ.get('PTC_ROS2CLI_VENV',
+                                   Path.home() / '.cache/ptc/ros2cli-venv'))
 EE_LINK = 'end_effector'
 
 

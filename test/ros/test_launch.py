@@ -1,52 +1,19 @@
 """The installed launch files with the real ``ros2 launch`` (issue 14, item 3): the project
 pip-installed into the venv that ``../shared/ros2cli/build.sh`` makes (ros2cli 0.32.2, launch
-3.4.3, launch_ros 0.26.6 on the PyPI wheels), as a ROS user's install.
-
-The venv is cached outside the repository (``PTC_ROS2CLI_VENV``, default
-~/.cache/ptc/ros2cli-venv; ~50 s to build once, ~25 s to install the project). Skipped with the
-reason where ``../shared`` is absent (a user's clone); CI has it. Processes run on the test
-run's isolated domain and are ended by their own pids (launch forwards SIGINT to its nodes).
+3.4.3, launch_ros 0.26.6 on the PyPI wheels), as a ROS user's install (the ``ros2_env``
+fixture, conftest.py). Processes run on the test run's isolated domain and are ended by their
+own pids (launch forwards SIGINT to its nodes).
 """
-import os
 import re
 import signal
 import subprocess
-from pathlib import Path
 
 import pytest
 
+from node_support import ROS2CLI_VENV as VENV
 from rosutil import Child, wait_for
 
-REPO = Path(__file__).resolve().parents[2]
-BUILD = REPO.parent / 'shared' / 'ros2cli' / 'build.sh'
-VENV = Path(os.environ.get('PTC_ROS2CLI_VENV', Path.home() / '.cache/ptc/ros2cli-venv'))
 NEAR_GOAL = ('0.8', '2.1', '0.4', '0.7071', '0', '0.7071', '0')   # reachable from case 1
-
-
-@pytest.fixture(scope='module')
-def ros2_env():
-    """(ros2 executable, environment) of a ROS user's install with this project in it."""
-    if not BUILD.is_file():
-        pytest.skip(f'{BUILD} is absent (a clone without ../shared): the real ros2 CLI and '
-                    'ros2 launch cannot be built here')
-    if not (VENV / 'bin' / 'ros2').exists():
-        subprocess.run(['bash', str(BUILD), str(VENV)], check=True, timeout=900,
-                       stdout=subprocess.DEVNULL)
-    env = os.environ.copy()
-    for key in ('_ROS_WHEELS_BOOTSTRAP_COMPLETE', 'LD_LIBRARY_PATH', 'VIRTUAL_ENV'):
-        env.pop(key, None)     # findings.md: the other venv's bootstrapper must run
-    env['AMENT_PREFIX_PATH'] = str(VENV)
-    env['PATH'] = f'{VENV / "bin"}{os.pathsep}{env["PATH"]}'
-    subprocess.run([str(VENV / 'bin' / 'pip'), 'install', '-q', '--disable-pip-version-check',
-                    '.[pypi]'], cwd=REPO, env=env, check=True, timeout=900)
-    # compile the numba kernels into that install's cache once, as `make install` does for
-    # the project's venv, so no launched node pays it. (Session 4: the two goal-sending tests
-    # below fail in the full suite on a fresh clone -- the controller does not stop within
-    # 30 s of SIGINT -- with or without this step, and pass alone; cause not found.)
-    subprocess.run([str(VENV / 'bin' / 'python'), '-c', 'from ptc_controller.core.'
-                    'fast_hierarchy import warm_up; warm_up()'], cwd='/', env=env, check=True,
-                   timeout=900)
-    return str(VENV / 'bin' / 'ros2'), env
 
 
 def test_launch_files_are_installed(ros2_env):

@@ -2,8 +2,10 @@
 real ``ptc controller`` on this run's isolated domain, asked through rclpy's parameter client
 (the services ``ros2 param`` uses): list, get, set (t_s live, from the next goal; bad values
 and read-only ones refused with the reason, nothing changed), describe; and the start-up
-sources ``--params-file`` and ``-p``. Refusals at start: test_cli_parameters.py."""
+sources ``--params-file`` and ``-p``; then the real ``ros2 param`` commands (skipped where
+../shared/ros2cli is absent). Refusals at start: test_cli_parameters.py."""
 import re
+import subprocess
 
 import pytest
 import yaml
@@ -11,7 +13,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from node_support import lines, run_cli
-from rosutil import PTC, wait_for
+from rosutil import PTC, Child, wait_for
 from ptc_controller.core import cases, paths
 from ptc_msgs_py import topics as T
 
@@ -156,3 +158,40 @@ def test_t_s_set_applies_from_the_next_goal(children, probe):
     assert t_f2 - t_i2 == pytest.approx(2.0, abs=1e-6)
     assert lines(ctl, 't_s = 2.0 s from this goal on')
     assert ctl.stop() == 0 and sim.stop() == 0
+
+
+def test_ros2_param_commands(ros2_env, tmp_path):
+    """The real ``ros2 param list/get/set/describe`` (ros2cli 0.32.2) against ``ros2 run
+    ptc_controller controller`` of a ROS user's install (``--no-daemon``: no daemon process
+    outlives the test)."""
+    ros2, env = ros2_env
+    ctl = Child([ros2, 'run', 'ptc_controller', 'controller', '--reach', 'paper'],
+                tmp_path / 'controller.log', env=env, name='controller')
+
+    def param(*args):
+        done = subprocess.run([ros2, 'param', *args, '--no-daemon'], env=env, text=True,
+                              capture_output=True, timeout=120)
+        return done.stdout + done.stderr
+
+    try:
+        listed = wait_for(lambda: (lambda out: 't_s' in out.split() and out)(
+            param('list', '/ptc_controller')), START_S, 'ros2 param list', interval=1.0,
+            alive=[ctl])
+        assert set(CONTRACT) <= set(listed.split()), listed
+        assert param('get', '/ptc_controller', 't_s').strip() == 'Double value is: 4.0'
+        assert param('set', '/ptc_controller', 't_s', '2.5').strip() == \
+            'Set parameter successful'
+        wait_for(lambda: 't_s = 2.5 s from the next goal' in ctl.log(), 30, 'the log line',
+                 alive=[ctl])
+        refused = param('set', '/ptc_controller', 't_s', '0.0')
+        assert 'Setting parameter failed: gains.t_s must be > 0 s' in refused, refused
+        refused = param('set', '/ptc_controller', 'controller', 'pd')
+        assert 'Setting parameter failed' in refused and 'read-only' in refused, refused
+        assert param('get', '/ptc_controller', 't_s').strip() == 'Double value is: 2.5'
+        described = param('describe', '/ptc_controller', 't_s')
+        for words in ('Type: double', 'a change applies from the next goal', 'Min value: 0.0'):
+            assert words in described, described
+        assert 'Read only: true' in param('describe', '/ptc_controller', 'gains')
+    finally:
+        code = ctl.stop()
+    assert code == 0, ctl.tail()
