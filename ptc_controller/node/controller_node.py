@@ -6,6 +6,11 @@ diagnostics. Each valid /goal_pose restarts the TBG window at the sim time of th
 state. Invalid states or goals are rejected with a throttled log line and change nothing:
 no command is published for a rejected state, so the simulator's command timeout brakes.
 
+Settings: config/controller.yaml (a ros__parameters file), then ``--ros-args --params-file
+FILE`` and ``-p name:=value``, then the options below; all declared as ROS parameters
+(node/parameters.py, README "Parameters"). ``ros2 param set /ptc_controller t_s 2.0`` applies
+from the next goal; every other parameter is read-only.
+
 Safety rules (README "Safety and bad input"):
 - a state is rejected when its names, lengths or values are bad, when its stamp goes back
   (jitter), or when it is stale: more than STALE_STATE of sim time behind the latest /clock;

@@ -4,6 +4,7 @@ real ``ptc controller`` on this run's isolated domain, asked through rclpy's par
 and read-only ones refused with the reason, nothing changed), describe; and the start-up
 sources ``--params-file`` and ``-p``; then the real ``ros2 param`` commands (skipped where
 ../shared/ros2cli is absent). Refusals at start: test_cli_parameters.py."""
+import os
 import re
 import subprocess
 
@@ -40,12 +41,12 @@ def yaml_parameters():
 class Params:
     """Synchronous calls of an AsyncParameterClient on the probe's (spinning) node."""
 
-    def __init__(self, probe, child, node='ptc_controller'):
+    def __init__(self, probe, child, node='ptc_controller', first='t_s'):
         self.child = child
         self.client = AsyncParameterClient(probe.node, node)
         assert self.client.wait_for_services(START_S), 'no parameter services'
         # the services come with the node; the parameters right after: wait for them
-        wait_for(lambda: 't_s' in self.names(), START_S, 'the declared parameters',
+        wait_for(lambda: first in self.names(), START_S, 'the declared parameters',
                  interval=0.2, alive=[child])
 
     def _result(self, future, what):
@@ -116,6 +117,32 @@ def test_start_sources_take_effect(how, tmp_path, children, probe):
     assert p.get('t_s', 'gain_overrides.k1', 'model_scale') == [t_s, [9.0] * 6, 0.9]
     wait_for(lambda: lines(ctl, f't_s={t_s} s'), 30, 'the start line', alive=[ctl])
     assert ctl.stop() == 0
+
+
+def test_sim_parameters(tmp_path, children, probe):
+    """ptc sim: declared read-only with descriptors; -p and --params-file set them, its
+    options win; a bad or unknown one is refused with exit 2 before rcl init (ROS_DOMAIN_ID
+    poisoned: init would fail with a traceback)."""
+    f = tmp_path / 'sim.yaml'
+    f.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'command_timeout': 0.08}},
+                                 'ptc_sim': {'ros__parameters': {'case': 3, 'rate': 250}}}))
+    sim = children.start([PTC, 'sim', '--lockstep', '--case', '2', '--ros-args', '--params-file',
+                          f, '-p', 'disturbance:=true'], 'sim')
+    p = Params(probe, sim, node='ptc_sim', first='rate')
+    assert p.get('case', 'mode', 'rate', 'command_timeout', 'disturbance') == \
+        [2, 'lockstep', 250.0, 0.08, True]
+    d = p.describe('rate')
+    assert d.read_only and d.floating_point_range[0].from_value == 0.0
+    r = p.set('disturbance', False)
+    assert not r.successful and 'read-only' in r.reason
+    assert sim.stop() == 0
+    env = {**os.environ, 'ROS_DOMAIN_ID': 'not_a_domain'}
+    for args, words in ((['-p', 'rat:=250'], "-p: unknown parameter(s) ['rat']"),
+                        (['-p', 'rate:=-5.0'], 'rate must be > 0, got -5.0'),
+                        (['-p', 'mode:=fast'], "mode must be one of ('lockstep', 'realtime')")):
+        code, _, err = run_cli([PTC, 'sim', '--ros-args', *args], 120, env=env)
+        assert code == 2 and f'ptc sim: refusing to start: {words}' in err, (args, code, err)
+        assert 'Traceback' not in err, err
 
 
 WINDOW = re.compile(r'goal accepted at t=([\d.]+) s: .* window ends at t_f=([\d.]+) s')
