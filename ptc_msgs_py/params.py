@@ -69,6 +69,24 @@ def flatten(values, prefix=''):
     return out
 
 
+def _node_entries(data, path, prefix=''):
+    """(node key with its namespace, its ros__parameters) of every entry; rcl's nested form
+    ``ns: {node: {ros__parameters: ...}}`` reads as ``/ns/node``."""
+    for key, entry in data.items():
+        name = prefix + '/' + str(key).strip('/')
+        if not isinstance(entry, dict):
+            raise ValueError(f'parameter file {path}: entry {name!r} must be '
+                             '{ros__parameters: {...}}')
+        if 'ros__parameters' not in entry:
+            yield from _node_entries(entry, path, name)
+        elif set(entry) != {'ros__parameters'} or not isinstance(entry['ros__parameters'],
+                                                                  dict):
+            raise ValueError(f'parameter file {path}: entry {name!r} must be exactly '
+                             '{ros__parameters: {...}}')
+        else:
+            yield name, entry['ros__parameters']
+
+
 def read_params_file(path, fqn):
     """{name: value} of a ``ros__parameters`` file for the node ``fqn`` ('/ptc_controller');
     a file without any entry for it gives {}. ValueError when it is no such file."""
@@ -83,14 +101,9 @@ def read_params_file(path, fqn):
         raise ValueError(f'parameter file {path}: expected NODE: {{ros__parameters: ...}}')
     out = {}
     # wildcard entries first, so that the node's own entry wins (rcl's order)
-    for key in sorted(data, key=lambda k: '*' not in str(k)):
-        entry = data[key]
-        if not isinstance(entry, dict) or set(entry) != {'ros__parameters'} or \
-                not isinstance(entry['ros__parameters'], dict):
-            raise ValueError(f'parameter file {path}: entry {key!r} must be exactly '
-                             '{ros__parameters: {...}}')
-        if fnmatch.fnmatchcase(fqn, '/' + str(key).lstrip('/')):
-            out.update(flatten(entry['ros__parameters']))
+    for key, values in sorted(_node_entries(data, path), key=lambda e: '*' not in e[0]):
+        if fnmatch.fnmatchcase(fqn, key):
+            out.update(flatten(values))
     return out
 
 

@@ -14,8 +14,8 @@ from ptc_msgs_py.rosnode import non_ros_args
 
 
 def parse_args(argv, description=None):
-    """(options, the whole line for rcl and the ROS parameter sources); ``description``: the --help text (the
-    node module's docstring)."""
+    """(options, the whole line for rcl and the ROS parameter sources); ``description``:
+    the --help text (the node module's docstring)."""
     ap = argparse.ArgumentParser(prog='ptc controller', description=description or __doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--controller', choices=('stc', 'pd'), default=None,

@@ -44,9 +44,11 @@ def specs(settings):
     s, d = settings, descriptor
     out = [
         ('controller', s.controller, d('controller', 'stc = TBG + super-twisting (the paper), '
-                                       'pd = the PD-like baseline', additional_constraints='stc | pd')),
+                                       'pd = the PD-like baseline',
+                                       additional_constraints='stc | pd')),
         ('reach', s.reach, d('reach', "goal_aware = IK goal configuration + joint TBG path; "
-                             "paper = the paper's reach", additional_constraints='goal_aware | paper')),
+                             "paper = the paper's reach",
+                             additional_constraints='goal_aware | paper')),
         ('speed_limit', s.speed_limit, d('speed_limit', "goal_aware: rated = the arm joints' "
                                          'rated-speed rows, unlimited = none',
                                          additional_constraints='rated | unlimited')),
@@ -61,8 +63,9 @@ def specs(settings):
                                            'withheld', range_=(0.0, INF))),
         ('posture', s.posture, d('posture', 'the null-space posture/damping level '
                                  "(false: the paper's two levels)")),
-        ('diagnostics_every', s.diagnostics_every, d('diagnostics_every', 'publish diagnostics '
-                                                     'every N control ticks', range_=(1, INT_MAX))),
+        ('diagnostics_every', s.diagnostics_every, d(
+            'diagnostics_every', 'publish diagnostics every N control ticks',
+            range_=(1, INT_MAX))),
         ('joint_names', list(s.joint_names), d('joint_names', 'the 8 joints (fixed order)')),
         ('actuator_names', list(s.actuator_names), d('actuator_names',
                                                      'the 9 actuators (fixed order)')),

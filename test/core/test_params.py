@@ -49,7 +49,7 @@ def test_settings_validation(tmp_path):
         node_settings.load_settings(model_scale=-0.8)
     with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['gain'\]"):
         node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + '    gain: 3\n'))
-    with pytest.raises(ValueError, match="entry 'gain' must be exactly"):   # not a node entry
+    with pytest.raises(ValueError, match="entry '/gain' must be "):   # not a node entry
         node_settings.load_settings(params_file=write(tmp_path, 'c4.yaml', base + 'gain: 3\n'))
     with pytest.raises(ValueError, match='no ros__parameters for /ptc_controller'):
         node_settings.load_settings(params_file=write(tmp_path, 'c5.yaml', base.replace(

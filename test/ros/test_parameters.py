@@ -13,7 +13,7 @@ import yaml
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from node_support import lines, run_cli
+from node_support import ROS2CLI_VENV, lines, run_cli
 from rosutil import PTC, Child, wait_for
 from ptc_controller.core import cases, paths
 from ptc_msgs_py import topics as T
@@ -188,12 +188,14 @@ def test_t_s_set_applies_from_the_next_goal(children, probe):
 
 
 def test_ros2_param_commands(ros2_env, tmp_path):
-    """The real ``ros2 param list/get/set/describe`` (ros2cli 0.32.2) against ``ros2 run
-    ptc_controller controller`` of a ROS user's install (``--no-daemon``: no daemon process
-    outlives the test)."""
+    """The real ``ros2 param list/get/set/describe`` (ros2cli 0.32.2) against the controller
+    of a ROS user's install (``--no-daemon``: no daemon process outlives the test). The
+    controller is the executable ``ros2 run ptc_controller controller`` runs, started
+    directly: ``ros2 run`` does not pass a SIGINT sent to its own pid on to its child."""
     ros2, env = ros2_env
-    ctl = Child([ros2, 'run', 'ptc_controller', 'controller', '--reach', 'paper'],
-                tmp_path / 'controller.log', env=env, name='controller')
+    exe = ROS2CLI_VENV / 'lib' / 'ptc_controller' / 'controller'
+    ctl = Child([exe, '--reach', 'paper'], tmp_path / 'controller.log', env=env,
+                name='controller')
 
     def param(*args):
         done = subprocess.run([ros2, 'param', *args, '--no-daemon'], env=env, text=True,
