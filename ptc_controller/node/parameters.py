@@ -125,10 +125,11 @@ class LiveParameters:
         old.close()
 
     def switch(self):
-        """A window starts: use the prepared controller (and planner, if not yet)."""
-        if self.next is None:
+        """A window starts: use the prepared controller, unless the goal was planned by the
+        previous planner (goal-aware, t_s set while it was being planned: its plan is for the
+        previous t_s; the switch waits for the next goal)."""
+        if self.next is None or self.next[2] is not None:
             return
-        self.switch_planner()
         ctl = self.ctl
         (ctl.settings, ctl.controller, _), self.next = self.next, None
         ctl.t_s = ctl.settings.gains.t_s

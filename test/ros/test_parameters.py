@@ -158,11 +158,12 @@ def send_goal(position, quat, env_timeout=120.0):
     assert code == 0, (out, err)
 
 
-def test_t_s_set_applies_from_the_next_goal(children, probe):
+@pytest.mark.parametrize('reach', ['goal_aware', 'paper'])
+def test_t_s_set_applies_from_the_next_goal(reach, children, probe):
     """Set mid-window: the running window keeps 4 s; the next goal's window is 2 s (the
-    default goal-aware reach: its planner is rebuilt for the new t_s too)."""
+    goal-aware reach: its planner is rebuilt for the new t_s too)."""
     sim = children.start([PTC, 'sim', '--case', '1', '--lockstep'], 'sim')
-    ctl = children.start([PTC, 'controller'], 'controller')
+    ctl = children.start([PTC, 'controller', '--reach', reach], 'controller')
     probe.subscribe(T.WINDOW, keep='last')
     p = Params(probe, ctl)
     position, quat = cases.goal()
