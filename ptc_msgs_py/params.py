@@ -15,6 +15,9 @@ import fnmatch
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
+# rclpy's own parameters of every node (in a `ros2 param dump`): accepted, rclpy's to use
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
 def ros_sections(argv):
     """The tokens inside ``--ros-args ... [--]`` sections, in order."""
     out, inside = [], False

@@ -7,7 +7,8 @@ and the loop are built from them at start.
 """
 import math
 
-from ptc_msgs_py.params import command_line_parameters, declare_all, descriptor
+from ptc_msgs_py.params import (RCLPY_PARAMETERS, command_line_parameters, declare_all,
+                                descriptor)
 
 NODE = 'ptc_sim'
 INF = float('inf')
@@ -49,7 +50,7 @@ def resolve(defaults, options, argv):
     ``options`` that were given (not None). ValueError names a bad or unknown parameter."""
     values = dict(defaults)
     for source, given in command_line_parameters(argv, NODE):
-        unknown = sorted(set(given) - set(PARAMETERS) - {'use_sim_time'})
+        unknown = sorted(set(given) - set(PARAMETERS) - set(RCLPY_PARAMETERS))
         if unknown:
             raise ValueError(f'{source}: unknown parameter(s) {unknown}; known: '
                              f'{sorted(PARAMETERS)}')

@@ -15,7 +15,7 @@ from ptc_controller.core.robot import ACTUATOR_NAMES
 from ptc_controller.core.controller import REACH_MODES
 from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, load_gain_set, with_gains
 from ptc_controller.core.robot import JOINT_NAMES, TORQUE_LIMIT_NM
-from ptc_msgs_py.params import read_params_file
+from ptc_msgs_py.params import RCLPY_PARAMETERS, read_params_file
 
 NODE = 'ptc_controller'
 
@@ -26,10 +26,11 @@ TOPIC_KEYS = ('joint_states', 'commands', 'goal')
 SPEED_LIMITS = ('rated', 'unlimited')
 GAIN_OVERRIDE = 'gain_overrides.'
 TUNABLE_GAINS = tuple(f.name for f in fields(Gains) if f.name != 't_s')
-# every parameter name the node knows (use_sim_time: rclpy's own; the node forces it true)
+# every parameter name the node knows (rclpy's own too: a `ros2 param dump` loads back;
+# the node forces use_sim_time true)
 PARAMETERS = (('controller', 'reach', 'speed_limit', 'gains', 't_s', 'model_scale',
-               'torque_limit', 'posture', 'diagnostics_every', 'joint_names', 'actuator_names',
-               'use_sim_time') + tuple(f'topics.{k}' for k in TOPIC_KEYS)
+               'torque_limit', 'posture', 'diagnostics_every', 'joint_names', 'actuator_names')
+              + RCLPY_PARAMETERS + tuple(f'topics.{k}' for k in TOPIC_KEYS)
               + tuple(GAIN_OVERRIDE + k for k in TUNABLE_GAINS))
 
 

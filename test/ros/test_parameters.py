@@ -16,6 +16,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from node_support import ROS2CLI_VENV, lines, run_cli
 from rosutil import PTC, Child, wait_for
 from ptc_controller.core import cases, paths
+from ptc_controller.node.parameters import specs
+from ptc_controller.node.settings import load_settings
 from ptc_msgs_py import topics as T
 
 START_S = 120.0          # a controller's start on 2 loaded cores (model, planner worker)
@@ -66,6 +68,17 @@ class Params:
 
     def describe(self, name):
         return self._result(self.client.describe_parameters([name]), 'describe').descriptors[0]
+
+
+def test_declared_values_load_back_as_a_params_file(tmp_path):
+    """What the node declares (a `ros2 param dump` of it, rclpy's own parameters too) loads
+    back as a --params-file to the same settings, with the derived set's 6-value gains."""
+    base = load_settings(gains='derived', model_scale=0.8)
+    dump = {name: value for name, value, _ in specs(base)}
+    dump.update(use_sim_time=True, start_type_description_service=True)
+    again = load_settings(sources=[('dump', dump)])
+    assert again.gains == base.gains and again.gains_name == 'derived'
+    assert (again.model_scale, again.topics, again.posture) == (0.8, base.topics, True)
 
 
 def test_list_get_set_describe(children, probe):
