@@ -9,6 +9,7 @@ is refused with the reason, nothing changes); a controller (and goal planner) fo
 built at once and switched to at the next goal (the planner when the goal is handed to it,
 the controller when its window starts), so a window that is running keeps its t_s.
 """
+import threading
 from dataclasses import replace
 
 from rcl_interfaces.msg import SetParametersResult
@@ -82,6 +83,7 @@ class LiveParameters:
     def __init__(self, ctl):
         self.ctl, self.log = ctl, ctl.node.get_logger()
         self.next = None          # (settings, controller, planner) for the next goal
+        self._retiring = []       # threads ending replaced planners
         declare_all(ctl.node, specs(ctl.settings))
         # after declaring: rclpy runs these callbacks for declarations too
         ctl.node.add_on_set_parameters_callback(self.check)
@@ -106,7 +108,8 @@ class LiveParameters:
 
     def prepare(self, t_s):
         """Build the controller (and planner) of ``t_s`` now; switched to at the next goal."""
-        self.close()
+        if self.next is not None and self.next[2] is not None:
+            self._retire(self.next[2])     # prepared for a t_s that was set over again
         ctl = self.ctl
         settings = replace(ctl.settings, gains=with_gains(ctl.settings.gains, t_s=t_s))
         controller = make_controller(settings)
@@ -122,7 +125,7 @@ class LiveParameters:
             return
         old, self.ctl.planner = self.ctl.planner, self.next[2]
         self.next = self.next[:2] + (None,)
-        old.close()
+        self._retire(old)
 
     def switch(self):
         """A window starts: use the prepared controller, unless the goal was planned by the
@@ -135,8 +138,17 @@ class LiveParameters:
         ctl.t_s = ctl.settings.gains.t_s
         self.log.info(f't_s = {ctl.t_s} s from this goal on')
 
+    def _retire(self, planner):
+        """End a replaced planner off the control thread: a worker busy planning may take
+        up to goal_planner.END_WAIT_S to end, the loop must not wait for it."""
+        thread = threading.Thread(target=planner.close, name='ptc-planner-retire', daemon=True)
+        thread.start()
+        self._retiring.append(thread)
+
     def close(self):
-        """End a prepared planner that was never switched to."""
+        """At shutdown: end a prepared planner never switched to, and the replaced ones."""
         if self.next is not None and self.next[2] is not None:
             self.next[2].close()
         self.next = None
+        for thread in self._retiring:
+            thread.join()

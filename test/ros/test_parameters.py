@@ -173,8 +173,9 @@ def send_goal(position, quat, env_timeout=120.0):
 
 @pytest.mark.parametrize('reach', ['goal_aware', 'paper'])
 def test_t_s_set_applies_from_the_next_goal(reach, children, probe):
-    """Set mid-window: the running window keeps 4 s; the next goal's window is 2 s (the
-    goal-aware reach: its planner is rebuilt for the new t_s too)."""
+    """Set mid-window: the running window keeps 4 s; the next goal's window is 2 s, the
+    value set last (the goal-aware reach: its planner is rebuilt for the new t_s too; every
+    replaced worker ends: ci_guards.py finds no leftover child)."""
     sim = children.start([PTC, 'sim', '--case', '1', '--lockstep'], 'sim')
     ctl = children.start([PTC, 'controller', '--reach', reach], 'controller')
     probe.subscribe(T.WINDOW, keep='last')
@@ -182,7 +183,8 @@ def test_t_s_set_applies_from_the_next_goal(reach, children, probe):
     position, quat = cases.goal()
     send_goal(position, quat)
     wait_for(lambda: windows(ctl), 60, 'the first window', alive=[ctl, sim])
-    assert p.set('t_s', 2.0).successful
+    assert p.set('t_s', 3.0).successful      # set over again before the next goal: the last
+    assert p.set('t_s', 2.0).successful      # counts (the planner built for 3.0 is ended)
     wait_for(lambda: lines(ctl, 't_s = 2.0 s from the next goal'), 30, 'the log line',
              alive=[ctl])
     (t_i, t_f), = windows(ctl)
