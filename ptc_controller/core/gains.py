@@ -191,5 +191,11 @@ def with_gains(gains: Gains, **changes) -> Gains:
 
 
 def _controller_yaml(params_file=None):
+    """The controller's parameters in controller.yaml (a ROS 2 parameter file:
+    ``ptc_controller: {ros__parameters: {...}}``; a flat file is read as it is)."""
     path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
-    return read_yaml(path)
+    data = read_yaml(path)
+    node = data.get('ptc_controller') if isinstance(data, dict) else None
+    if isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict):
+        return node['ros__parameters']
+    return data

@@ -47,8 +47,13 @@ def test_settings_validation(tmp_path):
         node_settings.load_settings(controller='lqr')
     with pytest.raises(ValueError, match='model_scale'):
         node_settings.load_settings(model_scale=-0.8)
-    with pytest.raises(ValueError, match='unknown key'):
-        node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + 'gain: 3\n'))
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['gain'\]"):
+        node_settings.load_settings(params_file=write(tmp_path, 'c2.yaml', base + '    gain: 3\n'))
+    with pytest.raises(ValueError, match="entry '/gain' must be "):   # not a node entry
+        node_settings.load_settings(params_file=write(tmp_path, 'c4.yaml', base + 'gain: 3\n'))
+    with pytest.raises(ValueError, match='no ros__parameters for /ptc_controller'):
+        node_settings.load_settings(params_file=write(tmp_path, 'c5.yaml', base.replace(
+            'ptc_controller:', 'ptc_sim:')))
     g = write(tmp_path, 'gains_x.yaml', 'name: x\nk2: -6\n')
     with pytest.raises(ValueError, match='k2'):
         params.load_gains(str(g))
@@ -76,3 +81,12 @@ def test_speed_limit_setting(tmp_path):
     assert build_controller(args)[1].speed is None
     args, _ = parse_args(['--reach', 'paper'])
     assert build_controller(args)[1].speed is None                # the paper's reach: none
+
+
+def test_gain_sets_take_t_s_from_the_ros_parameter_file(tmp_path):
+    """core/gains reads t_s from controller.yaml's ``ptc_controller: ros__parameters`` (the
+    file's format since issue 14), not a top-level key that is no longer there."""
+    f = tmp_path / 'controller.yaml'
+    f.write_text('ptc_controller:\n  ros__parameters:\n    t_s: 3.5\n')
+    assert params.load_gains('paper', params_file=f).t_s == 3.5
+    assert params.load_gains('paper').t_s == 4.0        # the installed file's value
