@@ -69,9 +69,9 @@ from ptc_controller.core.fast_hierarchy import new_stack
 from ptc_controller.core.tasks.joint_limits import JointLimits
 from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 from ptc_controller.core.tasks.joint_path import (SINGULAR_PHASES, JointPathPoseReference,
-                                                  DirectionDemotion, JointPathPosture,
-                                                  KinematicDemotion,
-                                                  JointTBGReference, PathDemotion)
+                                                  JointPathPosture, JointTBGReference)
+from ptc_controller.core.tasks.singular_phase import (DirectionDemotion, KinematicDemotion,
+                                                      PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import Posture
 from ptc_controller.core.tracking import PredefinedTimeTracking

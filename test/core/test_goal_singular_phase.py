@@ -12,9 +12,10 @@ from ptc_controller.core.gains import load_gains
 from ptc_controller.core.goal_ik import SPEED_MARGIN, GoalIK
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.robot import ARM
-from ptc_controller.core.tasks.joint_path import (DEMOTED_WEIGHT, INTEGRAL_LIMIT,
-                                                  JointPathPosture, KinematicDemotion,
-                                                  JointTBGReference, PathDemotion)
+from ptc_controller.core.tasks.joint_path import (INTEGRAL_LIMIT, JointPathPosture,
+                                                  JointTBGReference)
+from ptc_controller.core.tasks.singular_phase import (DEMOTED_WEIGHT, KinematicDemotion,
+                                                      PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tbg import H1_RATE_PEAK
 

@@ -95,7 +95,7 @@ class PoseTask(Task):
         self.goal_position = self._goal[:3]
         self.goal_quaternion = (1.0, 0.0, 0.0, 0.0)
         self.demotion = None     # beyond the paper: the goal-aware reach's singular phase,
-        #                          tasks/joint_path.py (PathDemotion, DirectionDemotion)
+        #                          tasks/singular_phase.py (PathDemotion, DirectionDemotion, ...)
         self.relative = (1.0, 0.0, 0.0, 0.0)  # Q_e = Q_d* (x) Q of the last update
         self.sign_hint = None    # callable () -> a Q_e to stay on the side of, or None:
         #                          eta >= 0 (module docstring, "Cover"; tasks/joint_path.py)
