@@ -17,10 +17,10 @@ ptc_controller:
     torque_limit: 20.0     # the simulator's actuator limit [N m]: beyond 10x a command is withheld
     posture: true          # the null-space posture/damping level (false: the paper's two levels)
     diagnostics_every: 1   # publish diagnostics every N control ticks
-    topics:
-      joint_states: /joint_states
-      commands: /effort_controller/commands
-      goal: /goal_pose
+    topics:                # relative: in the node's namespace (/joint_states in the root one)
+      joint_states: joint_states
+      commands: effort_controller/commands
+      goal: goal_pose
     joint_names: [base_x, base_y, base_yaw, arm_joint_1, arm_joint_2, arm_joint_3, arm_joint_4,
                   arm_joint_5]
     actuator_names: [wheel_fl, wheel_fr, wheel_bl, wheel_br, arm_joint_1, arm_joint_2,

@@ -85,7 +85,7 @@ class GoalStatus:
 
     def __init__(self, node):
         from ptc_msgs_py import topics as T   # deferred: topics imports no ROS at module level
-        self.pub = node.create_publisher(DiagnosticArray, T.GOAL_STATUS.name,
+        self.pub = node.create_publisher(DiagnosticArray, T.GOAL_STATUS.relative,
                                          T.qos(T.GOAL_STATUS))
 
     def accepted(self, goal_msg, t_i, t_f, message, warning=False, plan=None):

@@ -41,6 +41,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from dataclasses import replace
 
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -85,10 +86,12 @@ class Recorder:
         self.states: dict[str, _TopicState] = {}
         get_now = node.get_clock().handle.get_now   # sim clock (use_sim_time), no Time object
         for topic in topic_list:
-            state = _TopicState(topic.name, topic.type)
             for name in (topic.type,):
                 definitions.full_definition(name)  # fail early on a type without definition
-            self.states[topic.name] = state
+            # channels carry the resolved name (/robot1/joint_states under -r __ns:=/robot1),
+            # like ros2 bag record; the graph queries below need that name too
+            state = _TopicState(node.resolve_topic_name(topic.name), topic.type)
+            self.states[state.name] = state
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
                 depth=1 if topic.transient_local else depth,
@@ -204,16 +207,19 @@ def parse_meta(items) -> dict[str, str]:
 
 
 def resolve_topics(names) -> list[topics.Topic]:
-    """Topic names (or ``name:pkg/msg/Type`` for topics outside the table) -> Topic list."""
+    """Topic names (or ``name:pkg/msg/Type`` for topics outside the table) -> Topic list,
+    each named as it is to be subscribed: the table's topics by default relative (the
+    recorder's namespace applies, as for the nodes), a given name as given (absolute stays
+    absolute; ``joint_states`` and ``/joint_states`` both find the table's type)."""
     if not names:
-        return list(topics.ALL)
+        return [replace(t, name=t.relative) for t in topics.ALL]
     out = []
     for name in names:
         if ':' in name:
             topic_name, type_name = name.split(':', 1)
             out.append(topics.Topic(topic_name, type_name))
-        elif name in topics.BY_NAME:
-            out.append(topics.BY_NAME[name])
+        elif '/' + name.lstrip('/') in topics.BY_NAME:
+            out.append(replace(topics.BY_NAME['/' + name.lstrip('/')], name=name))
         else:
             raise SystemExit(f'ptc record: unknown topic {name!r}; known: '
                              f'{", ".join(topics.BY_NAME)} (or give NAME:pkg/msg/Type)')

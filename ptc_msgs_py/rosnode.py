@@ -15,6 +15,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.utilities import remove_ros_args
 
 LOG_THROTTLE = 2.0  # wall seconds between repeated warnings of one kind
+CLOCK_RULE = '/clock:=clock'   # rclpy's time source follows the namespace (ros_context)
 
 
 class StopFlag:
@@ -54,7 +55,16 @@ def ros_context(node_name, args=None, **node_kwargs):
 
     rclpy's own signal handlers are disabled (``signal_handler_options=NO``) so the
     StopFlag above decides how a node stops.
+
+    Sim time follows the node's namespace: rclpy's time source (``use_sim_time``)
+    subscribes to the absolute ``/clock``, which ``-r __ns:=/robot1`` does not move, while
+    each simulator publishes its own ``clock`` beside its ``joint_states``. The rule
+    ``/clock:=clock`` (a replacement is resolved in the node's namespace) points it at
+    ``/robot1/clock``; in the root namespace it is a no-op. It comes after the caller's own
+    arguments, so a user's ``-r /clock:=...`` (the first matching rule wins) still decides.
     """
+    if args is not None:
+        args = list(args) + ['--ros-args', '-r', CLOCK_RULE]
     context = rclpy.Context()
     rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(node_name, context=context, **node_kwargs)

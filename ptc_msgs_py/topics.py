@@ -22,6 +22,14 @@ class Topic:
     doc: str = ''
     depth: int = 0          # 0: 1 if transient-local, else 10
 
+    @property
+    def relative(self):
+        """The name nodes create their publishers and subscriptions with: relative, so rcl
+        resolves it against the node's namespace (``-r __ns:=/robot1`` moves
+        ``joint_states`` to ``/robot1/joint_states``); in the root namespace it resolves to
+        :attr:`name`, the contract's absolute name."""
+        return self.name.lstrip('/')
+
 
 JOINT_STATES = Topic('/joint_states', 'sensor_msgs/msg/JointState', doc='sim state, 500 Hz, stamp = sim time; position/velocity/effort (applied generalized force) of the 8 joints')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', doc='sim time')

@@ -146,14 +146,14 @@ class SimNode:
         self.pub_markers = self._publisher(T.MARKERS, MarkerArray)
         self.pub_description = self._publisher(T.ROBOT_DESCRIPTION, String)
         self.pub_description.publish(String(data=world.urdf_text))
-        self.command_sub = node.create_subscription(Float64MultiArray, T.COMMANDS.name,
+        self.command_sub = node.create_subscription(Float64MultiArray, T.COMMANDS.relative,
                                                     self.on_command, T.qos(T.COMMANDS))
-        node.create_subscription(PoseStamped, T.ACTIVE_GOAL.name, self.on_goal,
+        node.create_subscription(PoseStamped, T.ACTIVE_GOAL.relative, self.on_goal,
                                  T.qos(T.ACTIVE_GOAL))
         if config.mode == 'lockstep':   # while holding: a goal on its way needs a state
-            node.create_subscription(PoseStamped, T.GOAL.name, self.on_goal_sent,
+            node.create_subscription(PoseStamped, T.GOAL.relative, self.on_goal_sent,
                                      T.qos(T.GOAL))
-            node.create_subscription(DiagnosticArray, T.GOAL_STATUS.name, self.on_goal_answer,
+            node.create_subscription(DiagnosticArray, T.GOAL_STATUS.relative, self.on_goal_answer,
                                      T.qos(T.GOAL_STATUS))
         self.goal_sent_at = None       # wall time a /goal_pose arrived, until it is answered
         self.held_publishes = 0        # states published while time was held
@@ -176,7 +176,7 @@ class SimNode:
         self.late_answers = 0          # commands answering an earlier state (counted)
 
     def _publisher(self, topic, cls):
-        return self.node.create_publisher(cls, topic.name, T.qos(topic))
+        return self.node.create_publisher(cls, topic.relative, T.qos(topic))
 
     # ---- input -------------------------------------------------------------------------
     def on_goal(self, msg):

@@ -114,22 +114,31 @@ class FakePublisher:
 
 class FakeNode:
     """Just what ControllerNode and SimNode use of an rclpy node: publishers record, a
-    subscription is its callback (``deliver`` hands it what rclpy would)."""
+    subscription is its callback (``deliver`` hands it what rclpy would). Names are
+    resolved as a node in the root namespace does ('joint_states' -> '/joint_states'): the
+    nodes create relative names, the tests look them up by the absolute ones."""
 
     def __init__(self):
         self.logger = FakeLogger()
         self.pubs, self.subs, self.raw = {}, {}, {}
 
+    @staticmethod
+    def resolve_topic_name(topic):
+        return '/' + topic.lstrip('/')
+
     def create_publisher(self, cls, topic, qos):
+        topic = self.resolve_topic_name(topic)
         self.pubs[topic] = FakePublisher(topic, cls)
         return self.pubs[topic]
 
     def create_subscription(self, cls, topic, callback, qos, raw=False):
+        topic = self.resolve_topic_name(topic)
         self.subs[topic], self.raw[topic] = callback, raw
 
     def deliver(self, topic, msg):
         """What rclpy hands the subscription: the CDR bytes if it is raw, else the message."""
         from rclpy.serialization import serialize_message
+        topic = self.resolve_topic_name(topic)
         self.subs[topic](serialize_message(msg) if self.raw[topic] else msg)
 
     def get_logger(self):

@@ -96,7 +96,7 @@ class ControllerNode:
         self.cmd = path.command(node.create_publisher(
             Float64MultiArray, topics['commands'], T.qos(T.COMMANDS)),
             len(settings.actuator_names))
-        self.pub_goal = node.create_publisher(PoseStamped, T.ACTIVE_GOAL.name,
+        self.pub_goal = node.create_publisher(PoseStamped, T.ACTIVE_GOAL.relative,
                                               T.qos(T.ACTIVE_GOAL))
         self.goal_status = GoalStatus(node)   # the answer to each goal (/ptc/goal_status)
         self.goal_msg = self.planning_msg = None   # the goal taken last / being planned
@@ -106,7 +106,7 @@ class ControllerNode:
         self.reader = path.subscribe_states(node, topics['joint_states'], self.on_state,
                                             T.qos(T.JOINT_STATES), settings.joint_names)
         node.create_subscription(PoseStamped, topics['goal'], self.on_goal, T.qos(T.GOAL))
-        node.create_subscription(Clock, T.CLOCK.name, self.on_clock, T.qos(T.CLOCK))
+        node.create_subscription(Clock, T.CLOCK.relative, self.on_clock, T.qos(T.CLOCK))
         self.pending_goal = None
         self.live = None                # parameters.LiveParameters: a new t_s at the next goal
         self.last_t = None
@@ -125,7 +125,7 @@ class ControllerNode:
         self.plan_events = []            # --stats: one dict per planned goal taken
         if getattr(controller, 'reach', 'paper') == 'goal_aware':
             self.pub_goal_configuration = node.create_publisher(
-                JointState, T.GOAL_CONFIGURATION.name, T.qos(T.GOAL_CONFIGURATION))
+                JointState, T.GOAL_CONFIGURATION.relative, T.qos(T.GOAL_CONFIGURATION))
             self.planner = make_planner(controller, planner,
                                         report=node.get_logger().error)
 
@@ -380,9 +380,10 @@ def make_spin(node, executor, args, settings):
     """The loop's wait: the wait-set loop (default) or rclpy's ``spin_once``."""
     if args.executor != 'waitset':
         return executor.spin_once
-    states = settings.topics['joint_states']
+    # WaitLoop matches the subscriptions' resolved names (namespace and remapping applied)
+    states = node.resolve_topic_name(settings.topics['joint_states'])
     return WaitLoop(node, executor, priority=(states,), latest=(states,),
-                    deferred=(T.CLOCK.name,)).spin_once
+                    deferred=(node.resolve_topic_name(T.CLOCK.relative),)).spin_once
 
 
 def main(argv=None) -> int:

@@ -30,10 +30,10 @@ class Diagnostics:
             T.COMPUTE_TIME: (TIMING_PARTS, (len(TIMING_PARTS), 0, 0)),
             T.WINDOW: (('t_i', 't_f', 'progress', 'active'), (4, 0, 0)),
         }
-        self.pubs = {t.name: node.create_publisher(JointState, t.name, T.qos(t)) for t in layout}
+        self.pubs = {t.name: node.create_publisher(JointState, t.relative, T.qos(t)) for t in layout}
         self.vectors = {t.name: path.vector(self.pubs[t.name], names, *sizes)
                         for t, (names, sizes) in layout.items()}
-        self.pub_pose = node.create_publisher(PoseStamped, T.EE_POSE.name, T.qos(T.EE_POSE))
+        self.pub_pose = node.create_publisher(PoseStamped, T.EE_POSE.relative, T.qos(T.EE_POSE))
         self.pose = path.pose(self.pub_pose, 'world')
 
     def publish(self, t, r, t_s):

@@ -49,7 +49,7 @@ def parse_args(argv):
     for name in ('qw', 'qx', 'qy', 'qz'):
         ap.add_argument(name, type=float, help=f'goal orientation quaternion {name} (scalar first)')
     ap.add_argument('--frame', default='world', help='header.frame_id (default world)')
-    ap.add_argument('--topic', default=T.GOAL.name)
+    ap.add_argument('--topic', default=T.GOAL.relative)
     ap.add_argument('--timeout', type=float, default=10.0,
                     help='seconds to wait for a controller, and then for its answer (default 10)')
     # the standard ROS arguments (--ros-args ... [--]) are rclpy's (remapping, node name)
@@ -63,10 +63,10 @@ class GoalClient:
         self.node = node
         self.pub = node.create_publisher(PoseStamped, topic, T.qos(T.GOAL))
         self.answers = []
-        self.status = node.create_subscription(DiagnosticArray, T.GOAL_STATUS.name,
+        self.status = node.create_subscription(DiagnosticArray, T.GOAL_STATUS.relative,
                                                self.answers.append, T.qos(T.GOAL_STATUS))
         self.clock = None
-        self.clock_sub = node.create_subscription(Clock, T.CLOCK.name, self._on_clock,
+        self.clock_sub = node.create_subscription(Clock, T.CLOCK.relative, self._on_clock,
                                                   T.qos(T.CLOCK))
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
@@ -163,14 +163,14 @@ def report(args, code, msg, answer, left):
     if answer is None and code is not None:          # plain delivery (send)
         if code == DELIVERED:
             print(f'ptc goal: delivered {where} to {args.topic} (no ptc controller answers on '
-                  f'{T.GOAL_STATUS.name}: not a ptc controller?)')
+                  f'{args.status_topic}: not a ptc controller?)')
         else:
             print(f'ptc goal: sent {where}, but its subscriber did not acknowledge it within '
                   f'{args.timeout:.1f} s', file=sys.stderr)
         return code
     if answer is None:
         why = ('the subscriber left before answering (controller stopped?)' if left else
-               f'no answer on {T.GOAL_STATUS.name} within {args.timeout:.1f} s')
+               f'no answer on {args.status_topic} within {args.timeout:.1f} s')
         print(f'ptc goal: sent {where} at sim time {sent:.3f} s, but {why}; its outcome is '
               'unknown', file=sys.stderr)
         return NO_ANSWER
@@ -189,6 +189,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     with ros_context('ptc_goal', args=['ptc_goal'] + argv) as node:
         client = GoalClient(node, args.topic)
+        # the messages name the topics as resolved (namespace, remapping): /robot1/goal_pose
+        args.topic, args.status_topic = client.pub.topic_name, client.status.topic_name
         code, key, msg = send(client, args)
         answer = left = None
         if code is None:

@@ -71,7 +71,7 @@ def specs(settings):
         ('actuator_names', list(s.actuator_names), d('actuator_names',
                                                      'the 9 actuators (fixed order)')),
     ]
-    out += [(f'topics.{k}', s.topics[k], d(f'topics.{k}', f'the {k} topic (absolute name)'))
+    out += [(f'topics.{k}', s.topics[k], d(f'topics.{k}', f'the {k} topic (relative: in the node\'s namespace; absolute: as given)'))
             for k in TOPIC_KEYS]
     out += [_gain_spec(k, getattr(s.gains, k)) for k in TUNABLE_GAINS]
     return out

@@ -136,9 +136,12 @@ def _validated(data, path):
     except ValueError as exc:
         raise ValueError(f'gain_overrides: {exc}') from None
     topics = {k: data.get(f'topics.{k}') for k in TOPIC_KEYS}
+    # relative names resolve in the node's namespace (-r __ns:=/robot1), absolute ones stay
+    # as given; rcl checks the full syntax when the node creates the endpoint
     for key, name in topics.items():
-        if not isinstance(name, str) or not name.startswith('/'):
-            raise ValueError(f'topics.{key} must be an absolute topic name, got {name!r}')
+        if not isinstance(name, str) or not name.strip('/') or name.startswith('~'):
+            raise ValueError(f'topics.{key} must be a topic name (relative, or absolute '
+                             f'with a leading /), got {name!r}')
     joints = _check_names('joint_names', data.get('joint_names', list(JOINT_NAMES)), JOINT_NAMES)
     acts = _check_names('actuator_names', data.get('actuator_names', list(ACTUATOR_NAMES)),
                         ACTUATOR_NAMES)

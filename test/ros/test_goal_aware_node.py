@@ -112,7 +112,7 @@ def test_goal_configuration_topic_in_the_table():
     from ptc_msgs_py import recorder, topics
     t = topics.BY_NAME[GOAL_CONFIGURATION]
     assert t.type == 'sensor_msgs/msg/JointState' and t.transient_local
-    assert t in recorder.resolve_topics(None)                  # recorded by default
+    assert (t.relative, t.type) in [(r.name, r.type) for r in recorder.resolve_topics(None)]
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     qos = topics.qos(t)
     assert qos.depth == 1 and qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
