@@ -106,7 +106,10 @@ def load_settings(params_file=None, controller=None, gains=None, model_scale=Non
     """controller.yaml (or ``params_file``), then ``sources`` [(source, {name: value})] (the
     command line's --params-file / -p), then the keyword overrides (None = keep)."""
     path = Path(params_file) if params_file is not None else paths.config_path('controller.yaml')
-    data = merge_sources({}, [(str(path), read_parameters(path, fqn))] + list(sources))
+    # the base file's plain `ptc_controller:` entry is every controller's defaults, whatever
+    # its namespace (-r __ns:=/robot1) or name: an entry for the node's own fqn wins
+    base = read_params_file(path, fqn) or read_parameters(path, '/' + NODE)
+    data = merge_sources({}, [(str(path), base)] + list(sources))
     cli = dict(controller=controller, gains=gains, model_scale=model_scale, t_s=t_s,
                reach=reach, speed_limit=speed_limit, torque_limit=torque_limit,
                posture=posture, diagnostics_every=diagnostics_every)

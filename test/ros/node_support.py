@@ -161,17 +161,20 @@ def arm_margins(q, names=JOINT_NAMES):
     return judge().margins(names, q)
 
 
-def judge_recording(path, goal, after_s=2.0):
+def judge_recording(path, goal, after_s=2.0, ns=''):
     """The independent verdict of a recorded reach towards ``goal`` = (p, Q wxyz) as sent.
 
     From the MCAP: /joint_states (positions by name) -> the judge's FK errors; t_i, t_f from
     /ptc/window (the controller's window: *when* to judge, not *what*); the recorded
     /goal_pose (must be the goal sent); the controller's /ptc/task_error at the same stamps,
-    for comparison only.
+    for comparison only. ``ns``: the namespace the robot ran in ('/robot1': its topics are
+    /robot1/joint_states, ...), read under the root names below.
     """
     from ptc_msgs_py.bag import read_topics
-    topics = read_topics(path, ['/joint_states', '/ptc/window', '/ptc/task_error', '/goal_pose',
-                                '/ptc/applied_torque'])
+    names = ['/joint_states', '/ptc/window', '/ptc/task_error', '/goal_pose',
+             '/ptc/applied_torque']
+    recorded = read_topics(path, [ns + n for n in names])
+    topics = {n: recorded.get(ns + n, []) for n in names}
     js = [m for _, _, m in topics['/joint_states']]
     names = list(js[0].name)
     t = np.array([stamp(m) for m in js])
