@@ -103,12 +103,14 @@ def test_two_namespaced_robots_each_reach_their_own_goal(children, probe, tmp_pa
 # ------------------------------------------------------------------ the real ros2 CLI
 def test_ros2_topic_pub_goal_is_accepted(ros2_env, tmp_path):
     """A goal from ``ros2 topic pub --once /goal_pose`` (no ptc code on the sender's side) is
-    accepted: the controller's answer on /ptc/goal_status says so."""
+    accepted: the controller's answer on /ptc/goal_status, read with ``ros2 topic echo``,
+    says so, and the controller logs it."""
     ros2, env = ros2_env
-    started = [Child([ros2, 'run', 'ptc_controller', 'sim', '--case', '1', '--lockstep'],
-                     tmp_path / 'sim.log', env=env),
-               Child([ros2, 'run', 'ptc_controller', 'controller', '--gains', 'paper',
-                      '--t-s', T_S], tmp_path / 'controller.log', env=env)]
+    # the nodes from the project's venv (`ros2 run` does not pass a SIGINT sent to its pid on
+    # to the node, so a node it started could only be killed); the same isolated domain
+    started = [Child([PTC, 'sim', '--case', '1', '--lockstep'], tmp_path / 'sim.log'),
+               Child([PTC, 'controller', '--gains', 'paper', '--t-s', T_S],
+                     tmp_path / 'controller.log')]
     sim, ctl = started
     status = Child([ros2, 'topic', 'echo', '/ptc/goal_status',
                     'diagnostic_msgs/msg/DiagnosticArray', '--qos-durability', 'transient_local',
@@ -132,6 +134,7 @@ def test_ros2_topic_pub_goal_is_accepted(ros2_env, tmp_path):
     answer = status.log()
     assert 'rejected' not in answer, answer
     assert f'{float(x)}' in answer or x in answer      # the answer echoes the goal sent
+    assert 'goal accepted at t=' in ctl.log() and 'p=(0.8000, 2.1000, 0.4000)' in ctl.log()
 
 
 def test_colcon_build_then_ros2_run(ros2_env, tmp_path):
