@@ -161,3 +161,29 @@ def test_colcon_build_then_ros2_run(ros2_env, tmp_path):
     prefix = run.stdout.splitlines()[0]
     assert prefix == str(ws / 'install' / 'ptc_controller'), run.stdout
     assert 'usage:' in run.stdout and '--gains' in run.stdout
+
+
+# ------------------------------------------------------------------ the topic-name rule
+def test_absolute_topic_parameter_stays_absolute_in_a_namespace(children, probe):
+    """README "Parameters": a relative topics.* value moves with the namespace, an absolute
+    one does not."""
+    ctl = children.start([PTC, 'controller', '--ros-args', '-r', '__ns:=/robot3',
+                          '-p', 'topics.goal:=/goal_pose'], 'controller')
+    wait_for(lambda: probe.node.count_subscribers('/robot3/joint_states') == 1
+             and probe.node.count_subscribers('/goal_pose') == 1, 240,
+             'the controller on /robot3/joint_states and the root /goal_pose', alive=[ctl])
+    assert probe.node.count_subscribers('/robot3/goal_pose') == 0
+    assert probe.node.count_publishers('/robot3/effort_controller/commands') == 1
+
+
+def test_recorder_topics_resolve_in_its_namespace():
+    """``ptc record`` subscribes the table's topics by their relative names (its namespace
+    applies); a name given keeps its form, with the table's type either way."""
+    from ptc_msgs_py.recorder import resolve_topics
+    default = {t.name: t.type for t in resolve_topics(None)}
+    assert default['joint_states'] == T.JOINT_STATES.type and default['clock'] == T.CLOCK.type
+    assert not any(name.startswith('/') for name in default)
+    given = resolve_topics(['joint_states', '/ptc/goal_status'])
+    assert [(t.name, t.type) for t in given] == [('joint_states', T.JOINT_STATES.type),
+                                                 ('/ptc/goal_status', T.GOAL_STATUS.type)]
+    assert given[1].transient_local                  # the table's QoS comes along
