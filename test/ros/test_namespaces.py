@@ -143,8 +143,10 @@ def test_colcon_build_then_ros2_run(ros2_env, tmp_path):
     ros2, env = ros2_env
     venv_bin = os.path.dirname(ros2)
     if not os.path.exists(os.path.join(venv_bin, 'colcon')):
-        pytest.skip(f'colcon is not in {venv_bin} (pip install colcon-common-extensions '
-                    'into the ros2 CLI venv)')
+        # a ROS user's build tool, into that cached venv once (not a skip: CI allows none)
+        subprocess.run([os.path.join(venv_bin, 'pip'), 'install', '-q',
+                        '--disable-pip-version-check', 'colcon-common-extensions'],
+                       env=env, check=True, timeout=600)
     src = tmp_path / 'ws' / 'src' / 'ptc'
     shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
         '.git', '.venv', 'build', 'install', 'log', '*.egg-info', '__pycache__', 'bench'))
