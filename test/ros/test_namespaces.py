@@ -55,8 +55,12 @@ def test_two_namespaced_robots_each_reach_their_own_goal(children, probe, tmp_pa
     for root in ('/joint_states', '/clock', '/effort_controller/commands',
                  '/ptc/goal_status', '/robot_description'):
         assert probe.node.count_publishers(root) == 0, root
-    for root in ('/goal_pose', '/joint_states', '/effort_controller/commands'):
+    # no root /clock reader either: the nodes' use_sim_time time sources follow the namespace
+    # (rosnode.CLOCK_RULE), else each would read the absolute /clock
+    for root in ('/goal_pose', '/joint_states', '/effort_controller/commands', '/clock'):
         assert probe.node.count_subscribers(root) == 0, root
+    for ns in GOALS:   # controller: its own reader + its time source; recorder: the same
+        assert probe.node.count_subscribers(f'{ns}/clock') >= 4, ns
     for ns in GOALS:                       # each sim's commands come from its own controller
         assert probe.node.count_publishers(f'{ns}/effort_controller/commands') == 1
         assert probe.node.count_publishers(f'{ns}/clock') == 1
