@@ -16,8 +16,9 @@ def test_gain_sets_load():
     assert len(derived.gains.k2) == 6 and derived.derivation['margin'] > 1.0
     s = node_settings.load_settings(gains='paper', controller='pd', model_scale=0.8, t_s=3.0)
     assert (s.controller, s.model_scale, s.gains.t_s, s.gains_name) == ('pd', 0.8, 3.0, 'paper')
-    assert s.topics == {'joint_states': '/joint_states', 'commands': '/effort_controller/commands',
-                        'goal': '/goal_pose'}
+    # relative (issue 14): /joint_states, ... in the root namespace, moved by -r __ns:=
+    assert s.topics == {'joint_states': 'joint_states', 'commands': 'effort_controller/commands',
+                        'goal': 'goal_pose'}
 
 
 @pytest.mark.parametrize('kw,field', [({'k2': -1.0}, 'k2'), ({'t_s': 0.0}, 't_s'),
