@@ -75,10 +75,24 @@ def msg_path(type_name: str) -> Path:
     return path
 
 
+# Types the recorder writes itself although no wheel installs them (tf2_msgs has no PyPI
+# wheel): their .msg text, verbatim from the ROS source (ros2/geometry2, Jazzy). The installed
+# file wins when there is one (a ROS install).
+BUNDLED = {
+    ('tf2_msgs', 'TFMessage'): 'geometry_msgs/TransformStamped[] transforms\n',
+}
+
+
 @functools.lru_cache(maxsize=None)
 def msg_text(type_name: str) -> str:
-    """The text of the installed ``.msg`` file, verbatim."""
-    return msg_path(type_name).read_text(encoding='utf-8')
+    """The text of the installed ``.msg`` file, verbatim (or the bundled copy, see BUNDLED)."""
+    try:
+        return msg_path(type_name).read_text(encoding='utf-8')
+    except DefinitionNotFoundError:
+        package, _, name = split_type_name(type_name)
+        if (package, name) in BUNDLED:
+            return BUNDLED[(package, name)]
+        raise
 
 
 def dependencies(text: str, package: str) -> list[str]:

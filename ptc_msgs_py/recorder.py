@@ -13,7 +13,9 @@ the ``mcap`` CLI read it):
   (std_msgs/Header or builtin_interfaces/Time first), else the log time;
 - zstd-compressed chunks of at most ``--chunk-size`` bytes (256 KiB) with message indexes, a
   summary (schemas, channels, statistics, chunk and metadata indexes) written on close;
-- a Metadata record ``ptc`` with ``--meta key=value`` settings and ``git_revision``.
+- a Metadata record ``ptc`` with ``--meta key=value`` settings and ``git_revision``;
+- ``/tf`` and ``/tf_static`` (tf2_msgs/msg/TFMessage), which no node publishes: computed here
+  from the recorded /joint_states (:mod:`ptc_msgs_py.tf_record`), off with ``--no-tf``.
 The file writer is :mod:`ptc_msgs_py.bag_writer`, the DDS queue profile
 :mod:`ptc_msgs_py.dds_queues`.
 
@@ -77,8 +79,10 @@ class Recorder:
     """Subscriptions (raw) on ``node`` feeding a writer thread that writes ``writer``."""
 
     def __init__(self, node, writer: BagWriter, topic_list, *, depth=SUBSCRIPTION_DEPTH,
-                 flush_interval=FLUSH_INTERVAL):
+                 flush_interval=FLUSH_INTERVAL, tf=True):
         self.node, self.writer = node, writer
+        self.tf = _tf_channels(node, writer) if tf else None
+        self._tf_source = node.resolve_topic_name(topics.JOINT_STATES.relative)
         self.flush_interval = flush_interval
         self.flushes = 0
         self._queue = collections.deque()
@@ -139,6 +143,8 @@ class Recorder:
                     publish_time = stamp
             state.written += 1
             writer.write(channel_id, log_time, data, publish_time, state.written)
+            if self.tf is not None and state.name == self._tf_source:
+                self.tf.on_joint_state(log_time, data)
             n += 1
         return n
 
@@ -179,6 +185,17 @@ class Recorder:
 
     def counts(self) -> dict[str, tuple[int, int]]:
         return {name: (s.received, s.written) for name, s in self.states.items()}
+
+
+def _tf_channels(node, writer):
+    """/tf and /tf_static named like the node's other topics (``tf`` resolved in its
+    namespace, as robot_state_publisher's are)."""
+    # deferred: Pinocchio and the model only when tf is recorded
+    from ptc_controller.core.model import RobotModel
+    from ptc_msgs_py.link_tf import LinkTree
+    from ptc_msgs_py.tf_record import TfChannels
+    return TfChannels(writer, LinkTree(RobotModel().model), node.resolve_topic_name('tf'),
+                      node.resolve_topic_name('tf_static'))
 
 
 # -- command line ---------------------------------------------------------------------------
@@ -245,6 +262,8 @@ def parse_args(argv):
     ap.add_argument('--executor', choices=('events', 'single'), default='events',
                     help="rclpy executor: the C++ events executor (fast) or the "
                          "SingleThreadedExecutor")
+    ap.add_argument('--no-tf', dest='tf', action='store_false',
+                    help='do not write /tf and /tf_static (computed from /joint_states)')
     ap.add_argument('--no-sim-time', dest='sim_time', action='store_false',
                     help='log times on the system clock instead of /clock')
     ap.add_argument('--default-dds-queues', dest='deep_queues', action='store_false',
@@ -287,7 +306,7 @@ def main(argv=None) -> int:
                      parameter_overrides=overrides) as node:
         log = node.get_logger()
         recorder = Recorder(node, writer, topic_list, depth=args.depth,
-                            flush_interval=args.flush_interval)
+                            flush_interval=args.flush_interval, tf=args.tf)
         executor = _make_executor(args.executor, node.context)
         executor.add_node(node)
         log.info(f'ptc record: {len(topic_list)} topics -> {args.output} '
@@ -315,6 +334,10 @@ def main(argv=None) -> int:
             if received:
                 log.info(f'  {name}: {written} recorded'
                          + ('' if received == written else f' of {received} received'))
+        if recorder.tf is not None:
+            log.info(f'  tf: {recorder.tf.written} /tf messages from /joint_states'
+                     + (f', {recorder.tf.errors} joint states without every joint'
+                        if recorder.tf.errors else ''))
     return 0
 
 
