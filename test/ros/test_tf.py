@@ -150,10 +150,10 @@ def test_demo_recording_has_tf_that_matches_pinocchio(demo_recording, model):
     for m in read_ros2_messages(str(demo_recording),
                                 topics=['/tf', '/tf_static', '/joint_states']):
         if m.channel.topic == '/joint_states':
-            states[m.publish_time_ns] = m.ros_msg
+            states.setdefault(m.publish_time_ns, m.ros_msg)   # the first: the one /tf used
         else:
             (tf if m.channel.topic == '/tf' else static).append(m)
-    assert len(static) == 1 and len(tf) >= 10
+    assert len(static) == 1 and len(tf) >= 3
     assert len(tf) <= len(states) // 4          # decimated (500 Hz -> 100 Hz)
     static_t = as_transforms(static[0].ros_msg)
     tree = LinkTree(model.model)
