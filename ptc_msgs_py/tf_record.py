@@ -6,10 +6,12 @@ what robot_state_publisher would publish (tree: :mod:`ptc_msgs_py.link_tf`, byte
 - ``/tf_static`` once, at the first joint state (log time = its log time), offered QoS
   transient local like tf2's static broadcaster, so ``ros2 bag play`` latches it;
 - ``/tf`` from a joint state whenever its stamp is at least ``TF_PERIOD_NS`` (10 ms) after the
-  last one sent: 100 Hz from the 500 Hz /joint_states. One /tf costs ~0.1 ms of the writer
-  thread's CPU on the 2-core test machine (FK + 8 transforms + encoding), 5-6 % of a core at
-  500 Hz, ~1 % at 100 Hz; 100 Hz is above any display rate and keeps the recorder well ahead
-  of the 500 Hz stream. Stamp = the joint state's header stamp (same publish time).
+  last one sent: 100 Hz from the 500 Hz /joint_states. Measured on the loaded 2-core test
+  machine, one /tf costs ~0.2 ms of the writer thread's CPU (deserialize the state, FK, 8
+  transforms, CDR, write + compress): 9.5 % of a core if every 500 Hz state made one, 2 % at
+  100 Hz, plus ~0.2 s once at start (Pinocchio and the model). 100 Hz is above any display
+  rate and keeps the recorder well ahead of the 500 Hz stream (test_recorder's 500 Hz run:
+  recorder CPU 33 % with tf, 28 % without). Stamp and publish time = the state's stamp.
 """
 from __future__ import annotations
 

@@ -123,6 +123,12 @@ def test_tf_channels_decimate_and_place_the_links(tmp_path, model):
                                  qs[m.publish_time_ns])
 
 
+def test_tf_is_on_by_default_and_no_tf_turns_it_off():
+    from ptc_msgs_py.recorder import parse_args
+    assert parse_args(['-o', 'x.mcap']).tf is True
+    assert parse_args(['-o', 'x.mcap', '--no-tf']).tf is False
+
+
 # -- a real recording -----------------------------------------------------------------------
 
 @pytest.fixture(scope='module')
