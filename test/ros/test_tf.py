@@ -76,6 +76,10 @@ def test_cdr_round_trips_through_mcap_ros2():
     for t in msg.transforms:
         assert (t.header.stamp.sec, t.header.stamp.nanosec) == (1234, 567_890_123)
     assert decoder()(tf_cdr.encode(5, [])).transforms == []
+    # byte for byte what mcap_ros2's encoder makes of the decoded message (same schema)
+    from mcap_ros2._dynamic import serialize_dynamic
+    encode = serialize_dynamic(tf_cdr.TYPE, definitions.full_definition(tf_cdr.TYPE))
+    assert encode[tf_cdr.TYPE](msg) == data
 
 
 # -- the tree -------------------------------------------------------------------------------
