@@ -175,8 +175,11 @@ def test_absolute_topic_parameter_stays_absolute_in_a_namespace(children, probe)
     one does not."""
     ctl = children.start([PTC, 'controller', '--ros-args', '-r', '__ns:=/robot3',
                           '-p', 'topics.goal:=/goal_pose'], 'controller')
-    wait_for(lambda: probe.node.count_subscribers('/robot3/joint_states') == 1
-             and probe.node.count_subscribers('/goal_pose') == 1, 240,
+    def ours(topic, info):         # subscribers by node: another test's nodes may linger
+        return [i for i in info(topic) if i.node_namespace == '/robot3']
+
+    subs = probe.node.get_subscriptions_info_by_topic
+    wait_for(lambda: ours('/robot3/joint_states', subs) and ours('/goal_pose', subs), 240,
              'the controller on /robot3/joint_states and the root /goal_pose', alive=[ctl])
     assert probe.node.count_subscribers('/robot3/goal_pose') == 0
     assert probe.node.count_publishers('/robot3/effort_controller/commands') == 1
