@@ -179,10 +179,13 @@ def test_absolute_topic_parameter_stays_absolute_in_a_namespace(children, probe)
         return [i for i in info(topic) if i.node_namespace == '/robot3']
 
     subs = probe.node.get_subscriptions_info_by_topic
-    wait_for(lambda: ours('/robot3/joint_states', subs) and ours('/goal_pose', subs), 240,
-             'the controller on /robot3/joint_states and the root /goal_pose', alive=[ctl])
+    pubs = probe.node.get_publishers_info_by_topic
+    # all three endpoints awaited: discovery reports a node's endpoints one by one
+    wait_for(lambda: ours('/robot3/joint_states', subs) and ours('/goal_pose', subs)
+             and ours('/robot3/effort_controller/commands', pubs), 240,
+             'the controller on /robot3/joint_states, /robot3/effort_controller/commands '
+             'and the root /goal_pose', alive=[ctl])
     assert probe.node.count_subscribers('/robot3/goal_pose') == 0
-    assert probe.node.count_publishers('/robot3/effort_controller/commands') == 1
 
 
 def test_recorder_topics_resolve_in_its_namespace():
