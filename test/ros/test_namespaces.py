@@ -126,8 +126,10 @@ def test_ros2_topic_pub_goal_is_accepted(ros2_env, tmp_path):
         x, y, z, qw, qx, qy, qz = NEAR_GOAL
         pose = ('{header: {frame_id: world}, pose: {position: {x: %s, y: %s, z: %s}, '
                 'orientation: {w: %s, x: %s, y: %s, z: %s}}}' % (x, y, z, qw, qx, qy, qz))
-        pub = subprocess.run([ros2, 'topic', 'pub', '--once', '-w', '1', '/goal_pose',
-                              'geometry_msgs/msg/PoseStamped', pose], env=env,
+        # --keep-alive: the publisher's process must outlive the reliable delivery
+        # (ros2cli's 0.1 s default lost the goal once under CI load: never received)
+        pub = subprocess.run([ros2, 'topic', 'pub', '--once', '-w', '1', '--keep-alive', '3',
+                              '/goal_pose', 'geometry_msgs/msg/PoseStamped', pose], env=env,
                              capture_output=True, text=True, timeout=120)
         assert pub.returncode == 0, pub.stdout + pub.stderr
         wait_for(lambda: 'accepted' in status.log(), 60, 'the accepted answer on '
