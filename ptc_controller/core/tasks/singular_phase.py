@@ -79,7 +79,7 @@ class DirectionDemotion:
         return achieved if self.U is None else self.U @ achieved
 
 
-class KinematicDemotion:
+class KinematicDemotion(DirectionDemotion):
     """Singular phase ``'demote_kinematic'`` (module docstring; session 5, selectable, not the
     default), the pose task's ``demotion``: only the pose level's weak directions give way,
     measured *kinematically*.
@@ -113,19 +113,11 @@ class KinematicDemotion:
     ``to_task`` rotates the achieved task acceleration back for the law's anti-windup.
     """
 
-    GATE = 4.0
     SIGMA_BAND = (0.02, 0.06)
 
     def __init__(self, pose_reference, pose, eps, above=()):
-        self.pose_reference, self.pose, self.eps = pose_reference, pose, float(eps)
+        super().__init__(pose_reference, pose, eps)
         self.above = tuple(above)    # unit-row tasks above the pose level (.index, .activation)
-        self.U = None                # rotation of the last level (None: rows as e_r's)
-        self.lam_min = np.inf        # smallest eigenvalue of G measured here last tick
-
-    def _near_singular(self):
-        report = self.pose.report
-        lam = np.inf if report is None or self.U is not None else report.min_eigenvalue
-        return min(lam, self.lam_min) < self.GATE * self.eps
 
     def _kinematic_jacobian(self, J):
         """J with the column of each joint held by a row above scaled by 1 - a (a: that row's
@@ -160,6 +152,3 @@ class KinematicDemotion:
         act = smoothstep5((sigma - lo) / (hi - lo))
         act *= [posture_weight(float(v), self.eps) for v in np.diag(G)]
         return Level(rows_t, u @ U, drift=pose.Jdot_qd @ U, activation=act)
-
-    def to_task(self, achieved):
-        return achieved if self.U is None else self.U @ achieved
