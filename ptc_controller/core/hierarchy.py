@@ -58,7 +58,7 @@ try:
 except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
     _cholesky, _lin_solve, _eigh = np.linalg.cholesky, np.linalg.solve, np.linalg.eigh
     _eigvalsh = np.linalg.eigvalsh
-# for the tasks' own small symmetric problems (tasks/joint_path.DirectionDemotion)
+# for the tasks' own small symmetric problems (tasks/singular_phase.KinematicDemotion)
 sym_eigh, sym_eigvalsh = _eigh, _eigvalsh
 
 
