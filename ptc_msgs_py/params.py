@@ -127,6 +127,20 @@ def command_line_parameters(argv, default_name):
     return files + ([('-p', singles)] if singles else [])
 
 
+def merge_sources(base, sources, known):
+    """``base`` updated by each (source, {name: value}) in order. A name neither in ``known``
+    nor one of rclpy's own (RCLPY_PARAMETERS: a ``ros2 param dump`` loads back) is refused,
+    ValueError naming it and its source; rclpy's own are accepted and left to rclpy."""
+    merged = dict(base)
+    for source, values in sources:
+        unknown = sorted(set(values) - set(known) - set(RCLPY_PARAMETERS))
+        if unknown:
+            raise ValueError(f'{source}: unknown parameter(s) {unknown}; known: '
+                             f'{sorted(known)}')
+        merged.update({k: v for k, v in values.items() if k in known})
+    return merged
+
+
 def descriptor(name, description, read_only=True, range_=None, **extra):
     """A ParameterDescriptor; ``range_`` = (low, high) floats or ints (inclusive)."""
     d = ParameterDescriptor(name=name, description=description, read_only=read_only, **extra)

@@ -7,8 +7,7 @@ and the loop are built from them at start.
 """
 import math
 
-from ptc_msgs_py.params import (RCLPY_PARAMETERS, command_line_parameters, declare_all,
-                                descriptor)
+from ptc_msgs_py.params import command_line_parameters, declare_all, descriptor, merge_sources
 
 NODE = 'ptc_sim'
 INF = float('inf')
@@ -48,13 +47,7 @@ def _checked(name, value):
 def resolve(defaults, options, argv):
     """{name: value}: ``defaults``, the command line's ROS parameter sources, then the
     ``options`` that were given (not None). ValueError names a bad or unknown parameter."""
-    values = dict(defaults)
-    for source, given in command_line_parameters(argv, NODE):
-        unknown = sorted(set(given) - set(PARAMETERS) - set(RCLPY_PARAMETERS))
-        if unknown:
-            raise ValueError(f'{source}: unknown parameter(s) {unknown}; known: '
-                             f'{sorted(PARAMETERS)}')
-        values.update({k: v for k, v in given.items() if k in PARAMETERS})
+    values = merge_sources(defaults, command_line_parameters(argv, NODE), PARAMETERS)
     values.update({k: v for k, v in options.items() if v is not None})
     return {k: _checked(k, v) for k, v in values.items()}
 

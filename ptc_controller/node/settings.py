@@ -15,7 +15,7 @@ from ptc_controller.core.robot import ACTUATOR_NAMES
 from ptc_controller.core.controller import REACH_MODES
 from ptc_controller.core.gains import CONTROLLER_KINDS, Gains, load_gain_set, with_gains
 from ptc_controller.core.robot import JOINT_NAMES, TORQUE_LIMIT_NM
-from ptc_msgs_py.params import RCLPY_PARAMETERS, read_params_file
+from ptc_msgs_py.params import merge_sources, read_params_file
 
 NODE = 'ptc_controller'
 
@@ -26,11 +26,11 @@ TOPIC_KEYS = ('joint_states', 'commands', 'goal')
 SPEED_LIMITS = ('rated', 'unlimited')
 GAIN_OVERRIDE = 'gain_overrides.'
 TUNABLE_GAINS = tuple(f.name for f in fields(Gains) if f.name != 't_s')
-# every parameter name the node knows (rclpy's own too: a `ros2 param dump` loads back;
-# the node forces use_sim_time true)
+# every parameter name the node declares (rclpy's own are accepted too, params.merge_sources:
+# a `ros2 param dump` loads back; the node forces use_sim_time true)
 PARAMETERS = (('controller', 'reach', 'speed_limit', 'gains', 't_s', 'model_scale',
                'torque_limit', 'posture', 'diagnostics_every', 'joint_names', 'actuator_names')
-              + RCLPY_PARAMETERS + tuple(f'topics.{k}' for k in TOPIC_KEYS)
+              + tuple(f'topics.{k}' for k in TOPIC_KEYS)
               + tuple(GAIN_OVERRIDE + k for k in TUNABLE_GAINS))
 
 
@@ -88,18 +88,6 @@ def read_parameters(path, fqn='/' + NODE):
     return data
 
 
-def merge_sources(base, sources):
-    """``base`` updated by each (source, {name: value}) in order; unknown names refused."""
-    merged = dict(base)
-    for source, values in sources:
-        unknown = sorted(set(values) - set(PARAMETERS))
-        if unknown:
-            raise ValueError(f'{source}: unknown parameter(s) {unknown}; known: '
-                             f'{sorted(PARAMETERS)}')
-        merged.update(values)
-    return merged
-
-
 def load_settings(params_file=None, controller=None, gains=None, model_scale=None, t_s=None,
                   reach=None, speed_limit=None, torque_limit=None, posture=None,
                   diagnostics_every=None, sources=(), fqn='/' + NODE):
@@ -109,7 +97,7 @@ def load_settings(params_file=None, controller=None, gains=None, model_scale=Non
     # the base file's plain `ptc_controller:` entry is every controller's defaults, whatever
     # its namespace (-r __ns:=/robot1) or name: an entry for the node's own fqn wins
     base = read_params_file(path, fqn) or read_parameters(path, '/' + NODE)
-    data = merge_sources({}, [(str(path), base)] + list(sources))
+    data = merge_sources({}, [(str(path), base)] + list(sources), PARAMETERS)
     cli = dict(controller=controller, gains=gains, model_scale=model_scale, t_s=t_s,
                reach=reach, speed_limit=speed_limit, torque_limit=torque_limit,
                posture=posture, diagnostics_every=diagnostics_every)
