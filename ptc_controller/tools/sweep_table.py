@@ -10,8 +10,8 @@ import argparse
 import collections
 import json
 
-from ptc_controller.tools import sweep_causes
 from ptc_controller.tools.metrics import SPEED_LIMIT_RAD_S
+from ptc_controller.tools.sweep_causes import primary_cause, run_ok
 
 
 def _groups(rows):
@@ -20,10 +20,6 @@ def _groups(rows):
         groups[(r['mode'], r['condition'], r['t_s'])].append(r)
     return [(k, groups[k]) for k in sorted(groups, key=lambda k: (k[0] != 'independent',
                                                                   k[1] != 'nominal', k[2]))]
-
-
-def _ok(r):
-    return 'error' not in r and r['converged_tf'] and not r['hard_limit_crossed']
 
 
 def _feasible(r):
@@ -46,15 +42,11 @@ def success_table(rows):
         cross = sum(r['hard_limit_crossed'] for r in good)
         fast = sum(r['peak_arm_joint_speed_rad_s'] > SPEED_LIMIT_RAD_S for r in good)
         flagged = [r for r in good if not _feasible(r)]
-        causes = collections.Counter()
-        for r in rs:
-            if not _ok(r):
-                c = sweep_causes.causes(r)
-                causes[c[0] if c else 'none_of_these'] += 1
+        causes = collections.Counter(primary_cause(r) for r in rs if not run_ok(r))
         text = ', '.join(f'{c} {v}' for c, v in causes.most_common())
-        out.append(f'| {mode} | {cond} | {t_s:g} s | {_pct(sum(map(_ok, rs)), n)} | '
+        out.append(f'| {mode} | {cond} | {t_s:g} s | {_pct(sum(map(run_ok, rs)), n)} | '
                    f'{_pct(after, n)} | {_pct(cross, n)} | {_pct(fast, n)} | {len(flagged)} '
-                   f'({sum(map(_ok, flagged))}) | {text} |')
+                   f'({sum(map(run_ok, flagged))}) | {text} |')
     return '\n'.join(out)
 
 
@@ -65,7 +57,7 @@ def feasibility_table(rows):
     for (mode, cond, t_s), rs in _groups(rows):
         good = [r for r in rs if 'error' not in r]
         feas = [r for r in good if _feasible(r)]
-        ok = sum(map(_ok, feas))
+        ok = sum(map(run_ok, feas))
         fast = sum(r['peak_arm_joint_speed_rad_s'] > SPEED_LIMIT_RAD_S for r in feas)
         sp = sorted(r['peak_arm_joint_speed_rad_s'] for r in good)
         spread = f'{sp[len(sp) // 2]:.2f} / {sp[-1]:.3g}' if sp else 'n/a'
