@@ -137,8 +137,14 @@ class BagWriter:
         if publish_time is None:
             stamp = header_stamp_ns(data) if definitions.starts_with_stamp(type_name) else None
             publish_time = log_time if stamp is None else stamp
+        self.write_cdr(topic, type_name, data, log_time, publish_time)
+
+    def write_cdr(self, topic: str, type_name: str, data: bytes, log_time: int,
+                  publish_time: int, offered_qos: str = '') -> None:
+        """Write a CDR payload on ``topic`` (its channel registered on first use), numbered
+        by the topic's own sequence (``counts``)."""
         self.counts[topic] += 1
-        self.write(self.channel(topic, type_name), log_time, data, publish_time,
+        self.write(self.channel(topic, type_name, offered_qos), log_time, data, publish_time,
                    self.counts[topic])
 
     def add_metadata(self, name: str, data: dict) -> None:

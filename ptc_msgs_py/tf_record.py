@@ -62,7 +62,5 @@ class TfChannels:
         self.written += 1
 
     def _write(self, topic, qos, log_time, stamp, transforms) -> None:
-        channel = self.writer.channel(topic, tf_cdr.TYPE, qos_profiles_yaml([qos]))
-        self.writer.counts[topic] += 1
-        self.writer.write(channel, log_time, tf_cdr.encode(stamp, transforms), stamp,
-                          self.writer.counts[topic])
+        self.writer.write_cdr(topic, tf_cdr.TYPE, tf_cdr.encode(stamp, transforms), log_time,
+                              stamp, qos_profiles_yaml([qos]))
