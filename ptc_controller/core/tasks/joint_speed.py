@@ -22,8 +22,9 @@ the full sweep (`python -m ptc_controller.tools.sweep --starts 100 --chains 10`,
 lost at t_s <= 2 s: infeasible goals fought the stiffer rows into runaways (hard limits
 crossed in chained nominal runs at t_s = 2 s 1 -> 9 %, at 1 s 11 -> 48 %; independent ok at
 2 s 73 -> 69 %), and at t_s >= 4 s it changed nothing measurable; 200/10000 ran one
-infeasible reach away at 537 rad/s. The rows are handed to the stack with their activations like the limit rows
-(Mansard's continuous inverse, core/level_stack.py), so the torque stays continuous.
+infeasible reach away at 537 rad/s. The rows are handed to the stack with their activations
+like the limit rows (Mansard's continuous inverse, core/level_stack.py), so the torque stays
+continuous.
 
 Why a separate level below the joint limits: a limit row must win over a speed row (stopping
 at a limit needs deceleration), and above the pose: a row that is active takes its joint's
