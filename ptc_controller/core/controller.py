@@ -57,10 +57,9 @@ step). Then, from the state captured at t_i:
   - the goal switch is bumpless (``goal_switch``, core/goal_switch.py): a new goal starts
     the STC integrator and the path level's integral from the previous goal's estimates of
     the perturbation instead of zero ('reset', the paper's reach, stays selectable);
-  - the actuator torques are clamped to TORQUE_LIMIT_NM in ``step`` (the plant clamps there
-    anyway; a command beyond 10x is *rejected* by the simulator and a driver, which then keep
-    the previous command, and a near-singular tick then runs away: measured by the prototype,
-    speeds of 1e6 rad/s).
+  - the actuator torques stay within TORQUE_LIMIT_NM (a command beyond 10x is *rejected* by
+    the simulator and a driver, which keep the previous one: a runaway, 1e6 rad/s measured):
+    the path, then the pose level scaled (``saturation``, core/saturation.py), then clamped.
 Without a goal configuration (or with an unreachable plan) a goal-aware controller reaches
 like the paper's (posture 'start' level, Theorem 1 references), with the robust limit rows
 and the torque clamp. ``goal_plan`` keeps the last plan (q*, residuals, verdicts, feasibility:
@@ -75,6 +74,7 @@ from ptc_controller.core import actuation, fast_tasks, goal_plan, goal_switch
 from ptc_controller.core.gains import with_gains
 from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
 from ptc_controller.core.rotations import quaternion_from_matrix
+from ptc_controller.core.saturation import SATURATIONS, scaled_levels
 from ptc_controller.core.fast_hierarchy import new_stack
 from ptc_controller.core.fast_step import FusedTick
 from ptc_controller.core.tasks.joint_limits import JointLimits
@@ -98,6 +98,13 @@ MAX_GOAL_DISTANCE = 10.0   # m, horizontal, from the base's current position
 REACH_CHAIN = ('arm_joint_2', 'arm_joint_3', 'arm_joint_4', 'arm_joint_5', 'end_effector')
 REACH_MODES = ('paper', 'goal_aware')
 GOAL_SWITCHES = ('reset', 'bumpless')    # the integrators at a new goal (core/goal_switch.py)
+
+
+def _choice(name, value, allowed):
+    """``value`` if it is one of ``allowed``, else a ValueError naming the option."""
+    if value not in allowed:
+        raise ValueError(f'{name} must be one of {allowed}, got {value!r}')
+    return value
 
 
 @dataclass
@@ -146,24 +153,20 @@ class PredefinedTimeController:
     goal (core/goal_switch.py). ``infeasible``: 'keep' (default) = every window lasts t_s,
     a plan infeasible within it is said at goal time; 'stretch' = such a goal's window is
     lengthened to the plan's shortest feasible t_s (core/goal_plan.window_s).
+    ``saturation`` (goal-aware, 20 N m): 'scale' (default) the path, then the pose level
+    within the limit (core/saturation.py), 'clip' each actuator after the hierarchy.
     """
 
     def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
                  singular_phase='demote_direction', speed_rows=None, goal_switch=None,
-                 infeasible='keep'):
-        if kind not in ('stc', 'pd'):
-            raise ValueError(f"kind must be 'stc' or 'pd', got {kind!r}")
-        if reach not in REACH_MODES:
-            raise ValueError(f'reach must be one of {REACH_MODES}, got {reach!r}')
+                 infeasible='keep', saturation='scale'):
+        _choice('kind', kind, ('stc', 'pd'))
+        _choice('reach', reach, REACH_MODES)
         if goal_switch is None:
             goal_switch = 'bumpless' if reach == 'goal_aware' else 'reset'
-        if goal_switch not in GOAL_SWITCHES:
-            raise ValueError(f'goal_switch must be one of {GOAL_SWITCHES}, got {goal_switch!r}')
-        self.bumpless = goal_switch == 'bumpless'
-        if infeasible not in goal_plan.INFEASIBLE_POLICIES:
-            raise ValueError(f'infeasible must be one of {goal_plan.INFEASIBLE_POLICIES}, got '
-                             f'{infeasible!r}')
-        self.infeasible = infeasible
+        self.bumpless = _choice('goal_switch', goal_switch, GOAL_SWITCHES) == 'bumpless'
+        self.infeasible = _choice('infeasible', infeasible, goal_plan.INFEASIBLE_POLICIES)
+        self.saturation = _choice('saturation', saturation, SATURATIONS)
         self.model, self.gains, self.kind, self.reach = model, gains, kind, reach
         goal_aware = reach == 'goal_aware'
         if limit_mode is None:
@@ -210,9 +213,7 @@ class PredefinedTimeController:
 
     def _goal_aware(self, model, gains, singular_phase):
         """The joint path, its posture task (wrapping the default one) and pose references."""
-        if singular_phase not in SINGULAR_PHASES:
-            raise ValueError(f'singular_phase must be one of {SINGULAR_PHASES}, got '
-                             f'{singular_phase!r}')
+        _choice('singular_phase', singular_phase, SINGULAR_PHASES)
         self.joint_path = JointTBGReference(model.nv, gains.t_s, r=gains.tbg_degree)
         self.tracking.path = pose_ref = JointPathPoseReference(model, self.joint_path, self.pose)
         self.pose.sign_hint = pose_ref.hint
@@ -396,6 +397,9 @@ class PredefinedTimeController:
         levels = [task.compute(t, q, qd, terms) for task in self.tasks]
         c2 = time.perf_counter()
         tau, reports, solves = self.stack.solve(terms, levels)
+        if self.torque_limit is not None and self.saturation == 'scale':
+            tau = scaled_levels(self.stack, terms, levels, tau, reports, float(q[2]),
+                                self.tasks.index(self.pose), self.torque_limit)
         for task, report in zip(self.tasks, reports):
             task.observe(report)      # the pose task: anti-windup from its achieved e''
         c3 = time.perf_counter()

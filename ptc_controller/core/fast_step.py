@@ -42,6 +42,7 @@ from ptc_controller.core.fast_hierarchy import FastLevelStack, _stack
 from ptc_controller.core.fast_linalg import HAVE_NUMBA, band_weight, cholesky, njit
 from ptc_controller.core.hierarchy import _lin_solve as lin_solve, sym_eigh
 from ptc_controller.core.robot import MAX_DT, PERIOD_S
+from ptc_controller.core.saturation import scaled_lower
 from ptc_controller.core.super_twisting import SuperTwisting
 from ptc_controller.core.tasks.base import LevelReport
 from ptc_controller.core.tasks.joint_limits import JointLimits
@@ -54,7 +55,7 @@ from ptc_controller.core.tasks.singular_phase import DirectionDemotion
 
 @njit(cache=True)
 def fused_tick(A, b, R, p, J, Jdq, q, qd, Rr, pr, Jr, Jdqr, hint, use_hint, anchored,
-               offset, dt_track, torque_limit, clamp, pose_buf, goal, path_buf, jbuf, refs,
+               offset, dt_track, torque_limit, clamp, scale, pose_buf, goal, path_buf, jbuf, refs,
                initial, aw_rate, st, track_deficit, lim_idx, lim, side, lim_act, lim_target,
                lim_v, lim_flags, lim_par, sp_idx, sp_on, sp_max, sp_par, sp_excess, sp_act,
                sp_target, sp_bias, path_par, integral, Jt, target, drift, act, starts,
@@ -76,7 +77,7 @@ def fused_tick(A, b, R, p, J, Jdq, q, qd, Rr, pr, Jr, Jdqr, hint, use_hint, anch
     nv = J.shape[1]
     pose_jt = pose_buf[ft.J0:ft.J0 + 6 * nv].reshape(6, nv).T      # J_r^T
     solves = stack_part(A, b, q, pose_jt, st[ft.U], pose_buf[ft.JD0:ft.JD0 + 6],
-                        np.ones(6), np.eye(6), False, torque_limit, clamp, jbuf, st,
+                        np.ones(6), np.eye(6), False, torque_limit, clamp, scale, jbuf, st,
                         track_deficit, lim_act, lim_target, sp_act, sp_target, path_par,
                         qd, integral, Jt, target, drift, act, starts, weights, eps, release,
                         L, X, mu, z, mins, damped, tau9, tau)
@@ -117,7 +118,7 @@ def tasks_part(A, L, q, qd, R, p, J, Jdq, Rr, pr, Jr, Jdqr, hint, use_hint, anch
 
 @njit(cache=True)
 def stack_part(A, b, q, pose_jt, pose_target, pose_drift, pose_act, U, rotated, torque_limit,
-               clamp, jbuf, st, track_deficit, lim_act, lim_target, sp_act, sp_target,
+               clamp, scale, jbuf, st, track_deficit, lim_act, lim_target, sp_act, sp_target,
                path_par, qd, integral, Jt, target, drift, act, starts, weights, eps, release,
                L, X, mu, z, mins, damped, tau9, tau):
     """fused_tick's second half: the levels into the stack's rows (the pose level's rows
@@ -142,6 +143,9 @@ def stack_part(A, b, q, pose_jt, pose_target, pose_drift, pose_act, U, rotated, 
                    path_par[4], integral, target[m3:])
     solves = _stack(A, b, Jt, target, drift, act, starts, weights, eps, release, L, X, mu, z,
                     tau, mins, damped)
+    if clamp and scale:         # core/saturation.py: the pose and path levels scaled
+        scaled_lower(A, b, q, Jt, target, drift, act, starts, weights, eps, release, L, X,
+                     mu, z, tau, mins, damped, torque_limit, tau9)
     ft.realised(z, X[:, 1 + m2:1 + m3], mu[m2:m3], U, rotated, st[ft.U], track_deficit,
                 st[ft.DEFICIT])
     ft.actuate(q[2], tau, torque_limit, clamp, tau9)
@@ -150,7 +154,7 @@ def stack_part(A, b, q, pose_jt, pose_target, pose_drift, pose_act, U, rotated, 
 
 @njit(cache=True)
 def rotated_stack(lam, U, eps, faded, rise, jt, target, drift, act, A, b, q, qd,
-                  torque_limit, clamp, jbuf, st, track_deficit, lim_act, lim_target, sp_act,
+                  torque_limit, clamp, scale, jbuf, st, track_deficit, lim_act, lim_target, sp_act,
                   sp_target, path_par, integral, Jt, s_target, s_drift, s_act, starts, weights,
                   s_eps, s_release, L, X, mu, z, mins, damped, tau9, tau):
     """DirectionDemotion.level's rotated pose level: rows jt = J_r^T U, target u U, drift
@@ -160,7 +164,8 @@ def rotated_stack(lam, U, eps, faded, rise, jt, target, drift, act, A, b, q, qd,
     act; then stack_part. Returns the solves."""
     for k in range(6):
         act[k] = min(band_weight(lam[k], eps), faded[k] + rise)
-    return stack_part(A, b, q, jt, target, drift, act, U, True, torque_limit, clamp, jbuf, st,
+    return stack_part(A, b, q, jt, target, drift, act, U, True, torque_limit, clamp, scale,
+                      jbuf, st,
                       track_deficit, lim_act, lim_target, sp_act, sp_target, path_par, qd,
                       integral, Jt, s_target, s_drift, s_act, starts, weights, s_eps,
                       s_release, L, X, mu, z, mins, damped, tau9, tau)
@@ -290,13 +295,13 @@ class FusedTick:
         if self.pose.demotion.rotating():        # DirectionDemotion.level's own test
             solves, tau = self._rotated(t, q, qd, terms, pl, Jr, Jdqr, hint_arg,
                                         hint is not None, offset, tr_dt, limit_arg,
-                                        limit is not None)
+                                        limit is not None, ctl.saturation == 'scale')
         else:
             solves, tau = fused_tick(
                 terms.A, terms.b, terms.ee_rotation, terms.ee_position, terms.J,
                 terms.Jdot_qd, q, qd, pl.rotation, pl.translation, Jr, Jdqr, hint_arg,
                 hint is not None, offset is not None, _NO_OFFSET if offset is None else offset,
-                tr_dt, limit_arg, limit is not None, *self.static)
+                tr_dt, limit_arg, limit is not None, ctl.saturation == 'scale', *self.static)
             if solves:
                 self.pose.demotion.regular()
         if not solves:
@@ -305,7 +310,7 @@ class FusedTick:
         return tau, solves
 
     def _rotated(self, t, q, qd, terms, pl, Jr, Jdqr, hint, use_hint, offset, tr_dt, limit,
-                 clamp):
+                 clamp, scale):
         """A near-singular tick: tasks_part, then DirectionDemotion.level's G = J A^-1 J^T and
         its eigh by the same numpy/LAPACK routines (hierarchy's gufuncs: the general path's
         lam, U bitwise), then ``rotated_stack`` (the rotation, the activations and
@@ -330,7 +335,7 @@ class FusedTick:
         faded = demotion.faded                 # DirectionDemotion's rise limit
         rise = np.inf if faded is None else 1.0 / demotion.FADE_IN_TICKS
         solves = rotated_stack(lam, U, demotion.eps, _ZERO6 if faded is None else faded, rise,
-                               jt, target, drift, act, A, terms.b, q, qd, limit, clamp,
+                               jt, target, drift, act, A, terms.b, q, qd, limit, clamp, scale,
                                *self.static_stack, tau)
         if solves:
             demotion.faded = act.copy()
@@ -394,7 +399,7 @@ def warm_up():
     five = [np.zeros(5) for _ in range(9)]
     fused_tick(terms.A, terms.b, terms.ee_rotation, terms.ee_position, terms.J,
                terms.Jdot_qd, q, qd, pl.rotation, pl.translation, Jr, Jdqr, _NO_HINT, False,
-               False, _NO_OFFSET, 0.002, 20.0, True, np.zeros(ft.J0 + 6 * nv),
+               False, _NO_OFFSET, 0.002, 20.0, True, True, np.zeros(ft.J0 + 6 * nv),
                np.array([0, 0, 0, 1.0, 0, 0, 0]), np.zeros(ft.J0 + 6 * nv),
                np.zeros((7, nv)), np.zeros((3, 6)), np.zeros((2, 6)), 0.0, np.zeros((8, 6)),
                np.zeros(6), idx, lim, np.zeros(10), five[0], five[1], five[2], np.zeros(3),
@@ -414,7 +419,7 @@ def warm_up():
                _NO_OFFSET, 0.002, *args)
     lam, U = sym_eigh(np.eye(6))            # the types of a near-singular tick's (F order)
     rotated_stack(lam, U, 1e-3, np.zeros(6), np.inf, np.zeros((nv, 6)), np.zeros(6),
-                  np.zeros(6), np.zeros(6), terms.A, terms.b, q, qd, 20.0, True,
+                  np.zeros(6), np.zeros(6), terms.A, terms.b, q, qd, 20.0, True, True,
                   np.zeros((7, nv)), np.zeros((8, 6)), np.zeros(6),
                   five[0], five[1], five[3], five[4], np.zeros(5), np.zeros(nv),
                   np.zeros((nv, M)), np.zeros(M), np.zeros(M), np.ones(M), starts, np.ones(4),
