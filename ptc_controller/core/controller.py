@@ -214,7 +214,7 @@ class PredefinedTimeController:
     def _goal_aware(self, model, gains, singular_phase):
         """The joint path, its posture task (wrapping the default one) and pose references."""
         _choice('singular_phase', singular_phase, SINGULAR_PHASES)
-        self.joint_path = JointTBGReference(model.nv, gains.t_s, r=gains.tbg_degree)
+        self.joint_path = JointTBGReference(model.nv, gains.t_s)     # its PATH_TBG
         self.tracking.path = pose_ref = JointPathPoseReference(model, self.joint_path, self.pose)
         self.pose.sign_hint = pose_ref.hint
         # 'demote': the pose level gives way while its references are the path's image,

@@ -4,7 +4,7 @@ of the TBG joint path q(t_i) -> q* against the limits, and the shortest feasible
 The predicted path is the posture level's reference (tasks/joint_path.py, the TBG of eq. 2-4
 applied to q - q*): q(t) = q* + h1 (q_i - q*) + h2 qd_i. Along it (N samples of the window)
 
-    speed_j(t) = |h1' (q_i - q*)_j + h2' qd_i,j|           (peak 1.875 |dq_j| / t_s, qd_i = 0)
+    speed_j(t) = |h1' (q_i - q*)_j + h2' qd_i,j|           (peak 1.531 |dq_j| / t_s, qd_i = 0)
     tau(t)     = A(q) qdd + b(q, qd)                         (eq. 10, RNEA on the model)
 
 mapped to the 9 actuators (inverse of eq. 26, actuation.py). A reach is feasible when the arm
@@ -17,7 +17,7 @@ a hard limit crossed by 1.5 rad). 10 %, as the IK's speed box keeps (goal_ik.SPE
 The pose task's own TBG moves the end effector on a different (task-space) path, so this is
 a prediction, not a bound; the sweep reports predicted vs measured peaks. The shortest
 feasible t_s is found by bisection on t_s (the speed part alone has the closed form
-t_s >= 1.875 max_j |dq_j| / v_max).
+t_s >= PATH_RATE_PEAK max_j |dq_j| / v_max, tasks/joint_path.py's TBG).
 """
 import math
 from dataclasses import dataclass
@@ -27,6 +27,7 @@ import numpy as np
 from ptc_controller.core import actuation
 from ptc_controller.core.goal_ik import Kinematics
 from ptc_controller.core.robot import ARM, TORQUE_LIMIT_NM
+from ptc_controller.core.tasks.joint_path import PATH_TBG
 from ptc_controller.core.tbg import TimeBaseGenerator
 
 # share of the torque clamp the planned path may use (module docstring)
@@ -48,7 +49,7 @@ def path_peaks(model, q_i, qd_i, q_star, t_s, n=81, kin=None):
     """(peak arm speed, peak |actuator torque| of the 9, peak arm |tau| / URDF effort) along
     the TBG joint path sampled at n times (``kin``: a goal_ik.Kinematics of ``model``)."""
     kin = kin or Kinematics(model)
-    tbg = TimeBaseGenerator(t_s)
+    tbg = TimeBaseGenerator(t_s, **PATH_TBG)     # the joint path's own (tasks/joint_path.py)
     t = np.linspace(0.0, t_s, n)
     h, hd, hdd = tbg.evaluate(t)
     dq = np.asarray(q_i, float) - np.asarray(q_star, float)

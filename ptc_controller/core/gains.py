@@ -31,7 +31,8 @@ class Gains:
 
     t_s                 predefined convergence time [s] (paper: 4)
     k_fr, k1, k2        eq. 6 (paper: 30, 8, 6); scalar or 6 values (x, y, z, qx, qy, qz)
-    tbg_degree          r of eq. 2 (paper: 5)
+    tbg_degree          r of eq. 2 (paper: 5), the pose TBG's (the goal-aware joint path has its own,
+                        tasks/joint_path.PATH_TBG)
     kp_limit, kd_limit  eq. 29 (paper: 50, 40)
     buffer_fraction     beta / joint range (paper: 0.1)
     ramp_fraction       depth of the activation ramp / beta (ours: the row is fully active

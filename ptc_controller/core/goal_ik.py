@@ -30,8 +30,8 @@ limit), (lambda_min below bound), (too fast: the TBG joint path from q_c to q* i
 exceeds an arm joint's rated speed), W-distance.
 
 Speed box (issue 13 item 4; ``solve(..., t_s=...)``). The TBG joint path's peak speed is
-H1_RATE_PEAK |q*_j - q_c,j| / t_s, so with a t_s the seeds are first projected inside the box
-|q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / H1_RATE_PEAK (v_max: the URDF's pi/2 rad/s),
+PATH_RATE_PEAK |q*_j - q_c,j| / t_s, so with a t_s the seeds are first projected inside the box
+|q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / PATH_RATE_PEAK (v_max: the URDF's pi/2 rad/s),
 intersected with the buffered box; only if that pass finds no regular candidate outside the
 buffers are they projected again without it. Measured (plan only, the sweep's 100 goals of
 seed 0 from their starts, a one-off script of session 4 that patched the box out): plans
@@ -63,7 +63,7 @@ import pinocchio as pin
 
 from ptc_controller.core.robot import ARM
 from ptc_controller.core.rotations import matrix_from_quaternion
-from ptc_controller.core.tbg import H1_RATE_PEAK
+from ptc_controller.core.tasks.joint_path import PATH_RATE_PEAK
 
 # q* is searched within SPEED_MARGIN of the arm distance the TBG path covers at the rated
 # speed (GoalIK.speed_box): the margin leaves room for the pose task's own task-space path
@@ -170,12 +170,12 @@ class GoalIK:
 
     def speed_box(self, q_c, t_s):
         """(lo, hi) of the arm joints reachable from q_c within t_s at the rated speed: the
-        TBG joint path's peak speed is H1_RATE_PEAK |q*_j - q_c,j| / t_s (core/tbg.py), so
-        |q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / H1_RATE_PEAK (v_max: the URDF's), intersected with the iterate box.
+        TBG joint path's peak speed is PATH_RATE_PEAK |q*_j - q_c,j| / t_s (tasks/joint_path.py), so
+        |q*_j - q_c,j| <= SPEED_MARGIN v_max,j t_s / PATH_RATE_PEAK (v_max: the URDF's), intersected with the iterate box.
         None when no t_s is given, or when the box is empty for a joint."""
         if t_s is None:
             return None
-        reach = SPEED_MARGIN * self.model.velocity_limit[ARM] * float(t_s) / H1_RATE_PEAK
+        reach = SPEED_MARGIN * self.model.velocity_limit[ARM] * float(t_s) / PATH_RATE_PEAK
         qa = np.asarray(q_c, float)[ARM]
         lo, hi = np.maximum(self.clo, qa - reach), np.minimum(self.chi, qa + reach)
         return None if np.any(lo > hi) else (lo, hi)
@@ -253,10 +253,10 @@ class GoalIK:
     # ------------------------------------------------------------------ main
     def too_fast(self, q, q_c, t_s):
         """True when the TBG joint path q_c -> q in t_s (from rest) exceeds an arm joint's
-        rated speed: H1_RATE_PEAK |q_j - q_c,j| / t_s > v_max,j (False without a t_s)."""
+        rated speed: PATH_RATE_PEAK |q_j - q_c,j| / t_s > v_max,j (False without a t_s)."""
         if t_s is None:
             return False
-        rate = H1_RATE_PEAK * np.abs(q[ARM] - np.asarray(q_c, float)[ARM]) / float(t_s)
+        rate = PATH_RATE_PEAK * np.abs(q[ARM] - np.asarray(q_c, float)[ARM]) / float(t_s)
         return bool(np.any(rate > self.model.velocity_limit[ARM]))
 
     def solve(self, p_d, quat_d, q_c, budget_s=None, max_seeds=None, pos_tol=1e-9,

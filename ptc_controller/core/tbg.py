@@ -21,20 +21,30 @@ For r = 5 the six conditions fix the six coefficients (closed form):
 For r > 5 (Becerra et al. 2017 allow it) the extra freedom is used by the convex
 equality-constrained QP
 
-    minimise  integral_0^1 (p'''(x))^2 dx   (the squared jerk of the profile)
+    minimise  integral_0^1 (p^(k)(x))^2 dx   (k = 3, ``criterion='jerk'``, the default;
+                                              k = 2, ``criterion='acceleration'``)
     subject to the six conditions of eq. 3,
 
 solved exactly through its KKT system. For r = 5 the feasible set is a single point, so the
-KKT solution reproduces the closed form (tested).
+KKT solution reproduces the closed form (tested). The least-jerk profile of any r IS the
+quintic (its Euler-Lagrange equation p^(6) = 0 makes it one), so r > 5 with 'jerk' changes
+nothing; the least-acceleration profile of r = 7 (closed form, tested against the KKT),
+
+    p1 = 1 - 21 x^3 + 70 x^4 - 105 x^5 + 77 x^6 - 22 x^7,
+    p2 = x - 13 x^3 + 40 x^4 - 57 x^5 + 40 x^6 - 11 x^7,
+
+is flatter: max |p1'| = 49/32 = 1.531 (the quintic's 15/8 = 1.875: 18 % less) for max |p1''|
+6.20 (5.77: 7 % more). The goal-aware reach's joint path uses it (tasks/joint_path.py
+``PATH_TBG``): a joint carried over a distance d within t_s at the rated speed needs
+t_s >= 1.531 d / v_max instead of 1.875 d / v_max.
 """
 from functools import lru_cache
 
 import numpy as np
 
 N_CONDITIONS = 6  # value, first and second derivative at both ends of the window
-# max |p1'(x)| of the r = 5 profile (15/8 at x = 1/2): a joint carried by h1 over a distance d
-# peaks at H1_RATE_PEAK d / t_s (goal_ik's speed box, feasibility's closed form)
-H1_RATE_PEAK = 1.875
+CRITERIA = {'jerk': 3, 'acceleration': 2}   # the derivative whose squared integral r > 5
+#                                            minimises (module docstring)
 
 
 def _basis_rows(x, r):
@@ -55,22 +65,30 @@ def _constraints(r):
     return C, d
 
 
-def _jerk_gram(r):
-    """Q with c^T Q c = integral_0^1 (p''')^2 dx for p = sum c_k x^k."""
+def _gram(r, order=3):
+    """Q with c^T Q c = integral_0^1 (p^(order))^2 dx for p = sum c_k x^k."""
     k = np.arange(r + 1, dtype=float)
-    a = k * (k - 1) * (k - 2)  # x^k -> a_k x^(k-3); zero for k < 3
+    a = np.ones(r + 1)
+    for i in range(order):      # x^k -> a_k x^(k - order); zero for k < order
+        a *= k - i
     Q = np.zeros((r + 1, r + 1))
-    hi = np.arange(3, r + 1)
+    hi = np.arange(order, r + 1)
     if hi.size:
         jj, kk = np.meshgrid(hi, hi, indexing='ij')
-        Q[3:, 3:] = np.outer(a[3:], a[3:]) / (jj + kk - 5)
+        Q[order:, order:] = np.outer(a[order:], a[order:]) / (jj + kk - 2 * order + 1)
     return Q
 
 
-def kkt_coefficients(r):
-    """Least-jerk coefficients (2, r+1), ascending powers, by the KKT system of the QP."""
+def _jerk_gram(r):
+    """Q with c^T Q c = integral_0^1 (p''')^2 dx for p = sum c_k x^k."""
+    return _gram(r, 3)
+
+
+def kkt_coefficients(r, criterion='jerk'):
+    """Coefficients (2, r+1), ascending powers, least ``criterion`` (CRITERIA), by the KKT
+    system of the QP."""
     C, d = _constraints(r)
-    Q = _jerk_gram(r)
+    Q = _gram(r, CRITERIA[criterion])
     n = r + 1
     K = np.zeros((n + N_CONDITIONS, n + N_CONDITIONS))
     K[:n, :n] = 2.0 * Q
@@ -87,16 +105,42 @@ def closed_form_coefficients():
                      [0.0, 1.0, 0.0, -6.0, 8.0, -3.0]])
 
 
-@lru_cache(maxsize=16)
-def normalized_coefficients(r=5):
+def least_acceleration_7():
+    """r = 7, criterion 'acceleration': the closed form of the module docstring."""
+    return np.array([[1.0, 0.0, 0.0, -21.0, 70.0, -105.0, 77.0, -22.0],
+                     [0.0, 1.0, 0.0, -13.0, 40.0, -57.0, 40.0, -11.0]])
+
+
+@lru_cache(maxsize=32)
+def normalized_coefficients(r=5, criterion='jerk'):
     """Cached (2, r+1) coefficients of p1, p2 in x = tau / t_s (read-only array)."""
     if int(r) != r or r < 5:
         raise ValueError(f'TBG degree r must be an integer >= 5 (eq. 2), got {r!r}')
     if r > 15:
         raise ValueError(f'TBG degree r = {r} is too high for the monomial basis (use <= 15)')
-    c = closed_form_coefficients() if r == 5 else kkt_coefficients(int(r))
+    if criterion not in CRITERIA:
+        raise ValueError(f'TBG criterion must be one of {tuple(CRITERIA)}, got {criterion!r}')
+    if r == 5:
+        c = closed_form_coefficients()
+    elif (r, criterion) == (7, 'acceleration'):
+        c = least_acceleration_7()
+    else:
+        c = kkt_coefficients(int(r), criterion)
     c.setflags(write=False)
     return c
+
+
+@lru_cache(maxsize=32)
+def rate_peak(r=5, criterion='jerk'):
+    """max over x of |p1'(x)| (15/8 for r = 5): a joint carried by h1 over a distance d
+    peaks at rate_peak d / t_s (goal_ik's speed box, feasibility's closed form). Sampled on
+    10^4 + 1 points (the peak of a symmetric profile is at x = 1/2, on the grid)."""
+    c = normalized_coefficients(r, criterion)[0]
+    x = np.linspace(0.0, 1.0, 10001)
+    return float(np.abs(np.polynomial.polynomial.polyval(x, c[1:] * np.arange(1, r + 1))).max())
+
+
+H1_RATE_PEAK = rate_peak(5)      # the paper's r = 5 profile: 1.875
 
 
 class TimeBaseGenerator:
@@ -107,14 +151,18 @@ class TimeBaseGenerator:
     window (eq. 2). At t = t_f all three vanish, so the profile is continuous there.
     """
 
-    def __init__(self, t_s, r=5, t_i=0.0):
+    def __init__(self, t_s, r=5, t_i=0.0, criterion='jerk'):
         self.r = int(r)
-        c = normalized_coefficients(self.r)
+        c = normalized_coefficients(self.r, criterion)
+        self._la7 = (self.r, criterion) == (7, 'acceleration')
         powers = np.arange(self.r + 1)
         # derivative coefficients in x, so one Horner-free power evaluation serves all three
         self._c0 = c
         self._c1 = (c * powers)[:, 1:]
         self._c2 = (c * powers * (powers - 1))[:, 2:]
+        # evaluate_scalar's Horner coefficients (highest power first) as Python floats
+        self._horner = tuple(tuple(float(v) for v in row[::-1]) for row in (
+            c[0], c[1], self._c1[0], self._c1[1], self._c2[0], self._c2[1]))
         self._set_duration(t_s)
         self.restart(t_i)
 
@@ -166,5 +214,26 @@ class TimeBaseGenerator:
             h1dd = (-60.0 * x + 180.0 * x2 - 120.0 * x3) / ts ** 2
             h2dd = (-36.0 * x + 96.0 * x2 - 60.0 * x3) / ts
             return h1, h2, h1d, h2d, h1dd, h2dd
-        h, hd, hdd = self.evaluate(t)
-        return h[0], h[1], hd[0], hd[1], hdd[0], hdd[1]
+        if self._la7:  # r = 7, least acceleration: closed form (the joint path's, per tick)
+            x2 = x * x
+            x3 = x2 * x
+            x4, x5 = x2 * x2, x3 * x2
+            ts = self.t_s
+            h1 = 1.0 - 21.0 * x3 + 70.0 * x4 - 105.0 * x5 + 77.0 * x3 * x3 - 22.0 * x4 * x3
+            h2 = ts * (x - 13.0 * x3 + 40.0 * x4 - 57.0 * x5 + 40.0 * x3 * x3 - 11.0 * x4 * x3)
+            h1d = (-63.0 * x2 + 280.0 * x3 - 525.0 * x4 + 462.0 * x5 - 154.0 * x3 * x3) / ts
+            h2d = 1.0 - 39.0 * x2 + 160.0 * x3 - 285.0 * x4 + 240.0 * x5 - 77.0 * x3 * x3
+            h1dd = (-126.0 * x + 840.0 * x2 - 2100.0 * x3 + 2310.0 * x4 - 924.0 * x5) / ts ** 2
+            h2dd = (-78.0 * x + 480.0 * x2 - 1140.0 * x3 + 1200.0 * x4 - 462.0 * x5) / ts
+            return h1, h2, h1d, h2d, h1dd, h2dd
+        p1, p2, d1, d2, a1, a2 = (_horner(c, x) for c in self._horner)
+        ts = self.t_s
+        return p1, ts * p2, d1 / ts, d2, a1 / ts ** 2, a2 / ts
+
+
+def _horner(coefficients, x):
+    """sum c_k x^k with ``coefficients`` highest power first (Python floats)."""
+    out = 0.0
+    for c in coefficients:
+        out = out * x + c
+    return out

@@ -15,6 +15,7 @@ from ptc_controller.core.gains import load_gains
 from ptc_controller.core.goal_ik import GoalIK
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.rotations import quaternion_from_matrix
+from ptc_controller.core.tasks.joint_path import PATH_RATE_PEAK
 from ptc_controller.core.tasks.pose import ANCHOR_MIN_ETA, PoseTask
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -137,8 +138,8 @@ def test_anchor_search_finds_the_maximin_where_the_sum_cancels():
 
 
 def test_anchored_reach_keeps_its_planned_speed_under_model_error():
-    """0.8 model, t_s = 8 s: the path's planned peak arm speed is 1.875 x 4.44 rad / 8 s =
-    1.04 rad/s. Measured: anchored 1.042, plain (the paper's e_Q about the goal) 1.225 with
+    """0.8 model, t_s = 8 s: the path's planned peak arm speed is 49/32 x |dq_5| / 8 s
+    (the path's TBG, tasks/joint_path.py; with session 11's quintic 1.875 x 4.44 / 8 = 1.04). Measured: anchored 1.042, plain (the paper's e_Q about the goal) 1.225 with
     the damped hierarchy of sessions 1-8, 1.065 with the released one (core/hierarchy.py)."""
     true = RobotModel()
     q0, goal = _long_way(true)
@@ -154,7 +155,7 @@ def test_anchored_reach_keeps_its_planned_speed_under_model_error():
         assert ctl._fused_tick(t) is not None
         p, _ = true.ee_pose(q)
         assert np.linalg.norm(p - goal[0]) < 1e-3                  # converged either way
-    predicted = 1.875 * abs(_long_way(true)[0][J5] - ctl.goal_plan.q_star[J5]) / 8.0
+    predicted = PATH_RATE_PEAK * abs(_long_way(true)[0][J5] - ctl.goal_plan.q_star[J5]) / 8.0
     assert peaks[True] <= 1.03 * predicted, (peaks, predicted)
     assert peaks[False] > peaks[True], (peaks, predicted)
 

@@ -11,6 +11,7 @@ from ptc_controller.core.goal_ik import GoalIK
 from ptc_controller.core.goal_plan import plan_goal
 from ptc_controller.core.model import RobotModel
 from ptc_controller.core.rotations import quaternion_from_matrix
+from ptc_controller.core.tasks.joint_path import PATH_RATE_PEAK
 
 
 @pytest.fixture(scope='module')
@@ -23,36 +24,38 @@ def case3():
 def test_predicted_peak_speed_formula(case3):
     m, q0, q_star = case3
     speed, _, _ = path_peaks(m, q0, np.zeros(8), q_star, 4.0, n=801)
-    assert speed == pytest.approx(1.875 * np.abs(q0 - q_star)[3:].max() / 4.0, rel=1e-4)
+    assert speed == pytest.approx(PATH_RATE_PEAK * np.abs(q0 - q_star)[3:].max() / 4.0, rel=1e-4)
 
 
 def test_goal_infeasible_at_1s(case3):
-    """Feasible at the paper's t_s = 4 s; at 1 s the predicted arm speed is ~2.0 rad/s
-    (> pi/2) and the shortest feasible t_s ~1.27 s."""
+    """Feasible at the paper's t_s = 4 s; at 1 s the predicted arm speed is 49/32 max |dq|
+    / 1 s = 1.63 rad/s (> pi/2) and the shortest feasible t_s the closed form's 1.035 s
+    (the speed binds, not the torque; with session 11's quintic path: 2.0 rad/s, 1.27 s)."""
     m, q0, q_star = case3
     f4 = check(m, q0, np.zeros(8), q_star, 4.0)
     f1 = check(m, q0, np.zeros(8), q_star, 1.0)
     assert f4.feasible and not f1.feasible
-    assert f1.peak_arm_speed == pytest.approx(2.0, abs=0.05) and f1.peak_arm_speed > math.pi / 2
+    closed = PATH_RATE_PEAK * np.abs(q0 - q_star)[3:].max()
+    assert f1.peak_arm_speed == pytest.approx(closed, rel=1e-4) and f1.peak_arm_speed > math.pi / 2
     assert f1.peak_torque <= 20.0                    # the speed, not the torque, is the bound
-    assert f1.shortest_t_s == pytest.approx(1.27, abs=0.02)
+    assert f1.shortest_t_s == pytest.approx(closed / (math.pi / 2), abs=2e-3)
     assert check(m, q0, np.zeros(8), q_star, f1.shortest_t_s + 1e-3).feasible
     assert not check(m, q0, np.zeros(8), q_star, f1.shortest_t_s - 0.02).feasible
-    assert 'shortest feasible t_s 1.27 s' in f1.reason
+    assert f'shortest feasible t_s {f1.shortest_t_s:.2f} s' in f1.reason
 
 
 def test_plan_says_so_at_goal_time(case3):
     m, q0, _ = case3
     plan = plan_goal(m, *C.goal(), q0, None, 1.0)
     assert plan.accepted and not plan.feasible
-    assert 'infeasible within t_s' in plan.message and '1.27' in plan.message
+    assert 'infeasible within t_s' in plan.message and '1.04' in plan.message
     assert plan_goal(m, *C.goal(), q0, None, 4.0).feasible
 
 
 def test_stretch_policy_lengthens_the_window_of_an_infeasible_goal(case3):
     """infeasible='stretch': the goal infeasible within t_s = 1 s gets the window of its
-    shortest feasible t_s / 0.9 (the IK's speed margin; pose TBG and joint path alike); 'keep' keeps t_s; a feasible goal
-    keeps t_s under either; the next goal gets t_s back."""
+    shortest feasible t_s / 0.9 (the IK's speed margin; pose TBG and joint path alike);
+    'keep' keeps t_s; a feasible goal keeps t_s under either; the next goal gets t_s back."""
     from ptc_controller.core.controller import PredefinedTimeController
     from ptc_controller.core.gains import load_gains
     m, q0, _ = case3
@@ -72,7 +75,7 @@ def test_stretch_policy_lengthens_the_window_of_an_infeasible_goal(case3):
         assert ctl.set_goal(20.0, *near, goal_configuration=easy) == 21.0
     assert windows['keep'] == 1.0
     assert windows['stretch'] == pytest.approx(plan.feasibility.shortest_t_s / 0.9)
-    assert 1.35 < windows['stretch'] < 1.5
+    assert 1.1 < windows['stretch'] < 1.2       # 1.035 / 0.9 (session 11's quintic: 1.41)
     with pytest.raises(ValueError, match='infeasible'):
         PredefinedTimeController(m, gains, reach='goal_aware', infeasible='drop')
 

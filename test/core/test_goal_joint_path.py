@@ -7,7 +7,8 @@ from ptc_controller.core import actuation, cases as C
 from ptc_controller.core.controller import PredefinedTimeController
 from ptc_controller.core.gains import load_gains
 from ptc_controller.core.model import RobotModel
-from ptc_controller.core.tasks.joint_path import JointPathPosture, JointTBGReference, bump
+from ptc_controller.core.tasks.joint_path import (PATH_RATE_PEAK, JointPathPosture,
+                                                  JointTBGReference, bump)
 
 
 @pytest.fixture(scope='module')
@@ -44,8 +45,10 @@ def test_rates_are_derivatives_and_peak_speed():
     Q, QD, QDD = (np.array(x) for x in zip(*rows))
     np.testing.assert_allclose(np.gradient(Q, t, axis=0)[5:-5], QD[5:-5], atol=2e-3)
     np.testing.assert_allclose(np.gradient(QD, t, axis=0)[5:-5], QDD[5:-5], atol=2e-3)
-    # peak speed 15/8 |dq| / t_s (max of |p1'| for r = 5): the feasibility check's basis
-    np.testing.assert_allclose(np.abs(QD).max(axis=0), 1.875 * np.abs(q_i - q_star) / t_s,
+    # peak speed 49/32 |dq| / t_s (max of |p1'| for the path's r = 7 least-acceleration
+    # TBG, core/tbg.py): the feasibility check's basis
+    assert PATH_RATE_PEAK == pytest.approx(49.0 / 32.0, abs=1e-12)
+    np.testing.assert_allclose(np.abs(QD).max(axis=0), 1.53125 * np.abs(q_i - q_star) / t_s,
                                rtol=1e-4)
 
 

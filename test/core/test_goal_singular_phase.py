@@ -17,7 +17,7 @@ from ptc_controller.core.tasks.joint_path import (INTEGRAL_LIMIT, JointPathPostu
 from ptc_controller.core.tasks.singular_phase import (DEMOTED_WEIGHT, DirectionDemotion,
                                                       KinematicDemotion, PathDemotion)
 from ptc_controller.core.tasks.pose import PoseTask
-from ptc_controller.core.tbg import H1_RATE_PEAK
+from ptc_controller.core.tasks.joint_path import PATH_RATE_PEAK
 
 
 @pytest.fixture(scope='module')
@@ -109,12 +109,12 @@ def test_speed_box_bounds_and_too_fast(model):
     ik = GoalIK(model)
     q_c = np.asarray(C.start(1)[0], float)
     lo, hi = ik.speed_box(q_c, 1.0)
-    reach = SPEED_MARGIN * model.velocity_limit[ARM] * 1.0 / H1_RATE_PEAK
+    reach = SPEED_MARGIN * model.velocity_limit[ARM] * 1.0 / PATH_RATE_PEAK
     np.testing.assert_allclose(lo, np.maximum(ik.clo, q_c[ARM] - reach))
     np.testing.assert_allclose(hi, np.minimum(ik.chi, q_c[ARM] + reach))
     assert ik.speed_box(q_c, None) is None
     q = q_c.copy()
-    q[5] += math.pi / 2 * 4.0 / H1_RATE_PEAK * 1.01           # just beyond at t_s = 4
+    q[5] += math.pi / 2 * 4.0 / PATH_RATE_PEAK * 1.01           # just beyond at t_s = 4
     assert ik.too_fast(q, q_c, 4.0) and not ik.too_fast(q, q_c, 4.2)
     assert not ik.too_fast(q, q_c, None)
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ptc_controller.core.tbg import (TimeBaseGenerator, _constraints, _jerk_gram,
+from ptc_controller.core.tbg import (TimeBaseGenerator, _constraints, _jerk_gram, rate_peak,
                                      closed_form_coefficients, kkt_coefficients,
                                      normalized_coefficients)
 
@@ -116,3 +116,27 @@ def test_restart_with_another_window_equals_a_fresh_generator():
     assert tbg.t_f == 6.5
     with pytest.raises(ValueError):
         tbg.restart(5.0, 0.0)
+
+
+def test_least_acceleration_7_closed_form_equals_kkt_and_is_flatter():
+    """The joint path's TBG (tasks/joint_path.PATH_TBG): the closed form equals the KKT
+    solution of the least-acceleration QP; p1 falls monotonically; its peak rate is 49/32
+    (the quintic's 15/8) for a peak acceleration under 6.25 (5.77); the scalar path equals
+    the array path; least jerk of any degree is the quintic."""
+    c = normalized_coefficients(7, 'acceleration')
+    np.testing.assert_allclose(kkt_coefficients(7, 'acceleration'), c, atol=1e-7)
+    tbg = TimeBaseGenerator(2.0, r=7, t_i=1.0, criterion='acceleration')
+    t = np.linspace(1.0, 3.0, 2001)
+    h, hd, hdd = tbg.evaluate(t)
+    assert np.all(hd[:, 0] <= 1e-12)
+    assert rate_peak(7, 'acceleration') == pytest.approx(49.0 / 32.0, abs=1e-12)
+    assert np.abs(hd[:, 0]).max() * 2.0 == pytest.approx(49.0 / 32.0, rel=1e-6)
+    assert 5.77 < np.abs(hdd[:, 0]).max() * 4.0 < 6.25
+    for tk in (1.0, 1.37, 2.0, 2.9, 3.0, 3.5):
+        hk, hdk, hddk = tbg.evaluate(tk)
+        np.testing.assert_allclose(tbg.evaluate_scalar(tk),
+                                   [hk[0], hk[1], hdk[0], hdk[1], hddk[0], hddk[1]],
+                                   rtol=0, atol=1e-12)
+    assert rate_peak(5) == pytest.approx(1.875) and rate_peak(9) == pytest.approx(1.875)
+    with pytest.raises(ValueError, match='criterion'):
+        normalized_coefficients(7, 'snap')

@@ -10,8 +10,14 @@ h2 e_2i) is applied to the *joint* error q - q* (q* from core/goal_ik.py):
     qdd_ref(t) =      h1''(t)(q_i - q*) + h2''(t) qd_i (+ b''(x) delta)
 
 so q_ref(t_i) = q_i, qd_ref(t_i) = qd_i (no jump at goal time, eq. 3) and q_ref = q*,
-qd_ref = qdd_ref = 0 from t_f on (eq. 2-3). Its speed is h1'(q_i - q*) + ..., peak
-1.875 |q_i - q*| / t_s per joint (max |p1'(x)| = 15/8 at x = 1/2, r = 5; core/feasibility.py).
+qd_ref = qdd_ref = 0 from t_f on (eq. 2-3). The TBG here is eq. 2-4's polynomial of degree
+r = 7 with its extra freedom spent on the least squared acceleration (``PATH_TBG``; core/tbg.py,
+where the r = 5 quintic is also every least-jerk profile): its speed h1'(q_i - q*) + ...
+peaks at 49/32 = 1.531 |q_i - q*| / t_s per joint instead of the quintic's 15/8 = 1.875
+(``PATH_RATE_PEAK``; core/feasibility.py, goal_ik's speed box), for a peak acceleration 7 %
+higher. Why (session 12): at t_s = 2 s a quarter of the sweep's goals were infeasible at the
+arm's rated speed on the quintic path (README "Random reaches"), most of them by less than
+25 %.
 Optional via bump (beyond the paper): b(x) = 64 x^3 (1 - x)^3, x = (t - t_i)/t_s; b = b' = b''
 = 0 at both ends and b(1/2) = 1, so every boundary condition above still holds. The goal
 planner (core/goal_plan.py) picks delta when the straight path passes near a pose singularity.
@@ -95,11 +101,13 @@ from ptc_controller.core.robot import MAX_DT
 from ptc_controller.core.tasks.base import Level, Task, unit_rows_t
 from ptc_controller.core.tasks.pose import PoseTask
 from ptc_controller.core.tasks.posture import posture_weight
-from ptc_controller.core.tbg import TimeBaseGenerator
+from ptc_controller.core.tbg import TimeBaseGenerator, rate_peak
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 SINGULAR_PHASES = ('demote', 'demote_direction', 'demote_kinematic', 'release', 'none')
 INTEGRAL_LIMIT = 0.05    # rad s, per joint: the path level's integral term's clamp
+PATH_TBG = {'r': 7, 'criterion': 'acceleration'}   # the joint path's TBG (module docstring)
+PATH_RATE_PEAK = rate_peak(**PATH_TBG)              # 49/32: peak speed x t_s / distance
 
 
 def bump(x, t_s):
@@ -112,8 +120,8 @@ def bump(x, t_s):
 class JointTBGReference:
     """q_ref, qd_ref, qdd_ref (n,) on one TBG window; ``evaluate(t)`` fills them."""
 
-    def __init__(self, n, t_s, r=5):
-        self.tbg = TimeBaseGenerator(t_s, r=r)
+    def __init__(self, n, t_s, r=PATH_TBG['r'], criterion=PATH_TBG['criterion']):
+        self.tbg = TimeBaseGenerator(t_s, r=r, criterion=criterion)
         self.n = n
         # rows of one buffer (fast_tasks.joint_ref's layout); PTC_TASKS=reference: numpy
         self._buf = np.zeros((7, n))
