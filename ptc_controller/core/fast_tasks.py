@@ -184,11 +184,14 @@ def track_stc(e1, e2, refs, initial, h, tbg, dt, aw_rate, st):
             for k in range(m):
                 refs[i, k] = a * initial[0, k] + b * initial[1, k]
     for k in range(m):
-        sg = st[SIGN, k] * st[K2, k]
-        if aw_rate != 0.0:
-            sg += aw_rate * st[DEFICIT, k]
-        sg *= dt
-        v = st[V, k] - sg
+        v0 = st[V, k] - dt * st[SIGN, k] * st[K2, k]
+        v = v0
+        if aw_rate != 0.0:      # SuperTwisting.update's bounded back-calculation
+            v = v0 - dt * aw_rate * st[DEFICIT, k]
+            if v * v0 < 0.0:
+                v = 0.0
+            elif abs(v) > abs(v0):
+                v = v0
         st[V, k] = v
         tmp = e2[k] - refs[1, k]
         kfr = st[K_FR, k]

@@ -40,6 +40,13 @@ class SuperTwisting:
     integrates v' = -k2 sign(s) - d / T_aw (Astrom's back-calculation, T_aw = ``t_aw``).
     d is computed with the controller's own model, so it is exactly 0 whenever the hierarchy
     realises u -- model error and disturbances do not enter it and eq. 6 is unchanged there.
+    Bounded (session 12): the back-calculation moves v toward zero and stops there; it
+    never moves v away from zero. Why: unbounded, a long phase in which u is not realised
+    (a rated-speed row holding a joint the pose level needs, the pose level near-singular)
+    made v absorb the whole -k1 |s|^1/2 sign(s) term, and after the phase the wound v
+    cancelled the correction: sweep problem 12 at t_s = 2 s (seed 0, nominal) had v = -18
+    on e_Qz when the row released, e_Q(t_f) = 0.15 and it settled 2.2 s after t_f while v
+    unwound at k2 = 6 per second.
     """
 
     def __init__(self, m, k_fr, k1, k2, t_aw=0.0):
@@ -84,10 +91,14 @@ class SuperTwisting:
         """
         s, u, sg, tmp = self.s, self.u, self._sign, self._tmp
         sg *= self.k2
-        if self._aw_rate:
-            sg += self._aw_rate * self._deficit       # back-calculation (anti-windup)
         sg *= dt
         self.v -= sg                                  # v_k = v_{k-1} - dt k2 sign(s_{k-1})
+        if self._aw_rate:                             # back-calculation (anti-windup),
+            v0 = self.v.copy()                        # toward zero, never past it
+            np.subtract(v0, dt * self._aw_rate * self._deficit, out=self.v)
+            self.v[self.v * v0 < 0.0] = 0.0
+            away = np.abs(self.v) > np.abs(v0)
+            self.v[away] = v0[away]
         np.subtract(e2, e2d, out=tmp)                 # e2 - e2^d
         np.subtract(e1, e1d, out=s)
         s *= self.k_fr

@@ -89,10 +89,10 @@ def test_fused_general_and_reference_agree_when_saturated(model, gains):
 
 
 def test_an_infeasible_reach_no_longer_runs_away():
-    """Sweep problem 29 (seed 0) at t_s = 1 s, nominal: infeasible at goal time (predicted
-    ~3 rad/s, beyond 20 N m); with the clip it ran arm joints to ~50 rad/s and crossed a hard
-    limit by 0.5 rad (session 11's sweep); scaled, the rated-speed rows hold."""
-    p = make_problems(30, seed=0)[29]
+    """Sweep problem 60 (seed 0) at t_s = 1 s, nominal: infeasible at goal time; with the
+    per-actuator clip it ran an arm joint to 56 rad/s and crossed a hard limit by 1.5 rad
+    (measured at session 12's git); scaled, the rated-speed rows hold (1.7 rad/s)."""
+    p = make_problems(61, seed=0)[60]
     goal = (p['goal_p'], p['goal_q'])
     runs = {}
     for saturation in ('scale', 'clip'):

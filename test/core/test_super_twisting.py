@@ -95,3 +95,36 @@ def test_pd_like():
     u = pd.update(np.array([1.0, -2.0]), np.array([0.5, 0.0]), None, None, None, DT)
     np.testing.assert_allclose(u, pd_law(np.array([1.0, -2.0]), np.array([0.5, 0.0]), 5.0, 4.5))
     np.testing.assert_allclose(u, [-5.0 - 2.25, 10.0])
+
+
+@pytest.mark.parametrize('impl', ['numpy', 'kernel'])
+def test_back_calculation_unwinds_toward_zero_never_past_it(impl):
+    """A sustained deficit (u not realised: the hierarchy gave its joint to a higher level)
+    moves v toward zero and holds it there, whatever the sign of s; the integration of eq. 6
+    is unchanged without a deficit; the compiled kernel (fast_tasks.track_stc) does the
+    same as the numpy update."""
+    refs = np.zeros((3, 2))
+    zero = np.zeros(2)
+
+    def tick(stc, e1):
+        if impl == 'numpy':
+            return stc.update(e1, zero, zero, zero, zero, DT)
+        return stc.update_refs(e1, zero, refs, DT)
+
+    stc = SuperTwisting(2, 30.0, 8.0, 6.0, t_aw=0.05)
+    stc.v[:] = [3.0, -3.0]
+    e1 = np.array([-0.1, 0.1])        # s < 0 / > 0: eq. 6 integrates v up / down by k2
+    for _ in range(5):
+        tick(stc, e1)
+    free = stc.v.copy()
+    np.testing.assert_allclose(free, [3.0 + 4 * DT * 6.0, -3.0 - 4 * DT * 6.0])
+    for _ in range(2000):             # 4 s of a deficit of the sign of u (u too large)
+        stc.back_calculate(np.sign(stc.u) * 50.0)
+        tick(stc, e1)
+        assert abs(stc.v[0]) <= max(abs(free[0]), DT * 6.0 + 1e-12)
+    # unwound to zero (within one tick of eq. 6's own integration), not wound the other way
+    assert np.abs(stc.v).max() <= DT * 6.0 + 1e-12
+    stc.back_calculate(zero)
+    v = stc.v.copy()
+    tick(stc, e1)
+    np.testing.assert_allclose(stc.v, v + DT * 6.0 * np.array([1.0, -1.0]))

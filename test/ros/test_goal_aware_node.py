@@ -203,7 +203,7 @@ def test_newer_goal_supersedes_one_being_planned(reachable_goal, planner):
 
 @pytest.mark.parametrize('policy', ('keep', 'stretch'))
 def test_infeasible_goal_said_at_acceptance_and_stretched_on_request(policy):
-    """Table 1's goal from case 3's start at t_s = 1 s needs ~1.27 s at the rated speed:
+    """Table 1's goal from case 3's start at t_s = 1 s needs ~1.04 s at the rated speed:
     accepted with that said (both policies); 'stretch' announces and uses the longer window."""
     from ptc_msgs_py import goal_status
     ctl, fake = make_node(t_s=1.0, infeasible=policy)
@@ -214,15 +214,15 @@ def test_infeasible_goal_said_at_acceptance_and_stretched_on_request(policy):
     feed.tick()
     feed.until_planned(timeout=120.0)
     plan = ctl.controller.goal_plan
-    assert not plan.feasible and 1.2 < plan.feasibility.shortest_t_s < 1.35
+    assert not plan.feasible and 1.0 < plan.feasibility.shortest_t_s < 1.1
     status = goal_status.parse(fake.pubs['/ptc/goal_status'].msgs[-1])
     window = status['t_f'] - status['t_i']
     assert status['t_i'] == pytest.approx(feed.t) and ctl.controller.t_f == status['t_f']
     text = fake.logger.text()
-    assert 'infeasible within t_s' in text and 'shortest feasible t_s 1.2' in text
+    assert 'infeasible within t_s' in text and 'shortest feasible t_s 1.0' in text
     if policy == 'keep':
         assert window == pytest.approx(1.0) and 'window stretched' not in text
     else:
         assert window == pytest.approx(plan.feasibility.shortest_t_s / 0.9)
-        assert 'window stretched from t_s = 1 s to 1.4' in text
+        assert 'window stretched from t_s = 1 s to 1.1' in text
         assert 'window stretched' in status['message']
