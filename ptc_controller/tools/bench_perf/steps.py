@@ -24,14 +24,20 @@ from ptc_controller.tools.stack import CASE_SETTINGS
 from ptc_msgs_py.conversions import doubles
 
 
-def trajectories(cases_=(1, 3), gains_name='derived', duration=None):
-    """Closed-loop runs (PyBullet + our stc controller, goal at t = 0) -> state sequences."""
+def trajectories(cases_=(1, 3), gains_name='derived', duration=None, reach='goal_aware'):
+    """Closed-loop runs (PyBullet + our stc controller, goal at t = 0) -> state sequences.
+
+    ``reach``: the closed loop's, the goal-aware reach (the node's default) unless told.
+    Why (session 12): replayed into the goal-aware controller, the paper reach's states are
+    not where its own joint path goes, and its commands sat at the 20 N m bound in 85 % of
+    the ticks (2563 / 2574 of 3001 in cases 1 / 3), a regime its own runs never see; the
+    paper reach and the PD law bound no torque, and their step costs do not depend on it."""
     out = []
     for case in cases_:
         cs = CASE_SETTINGS[case]
         gains = load_gains(gains_name)
         r = closed_loop(case, gains, model_scale=cs['model_scale'],
-                        disturbance=cs['disturbance'], duration=duration)
+                        disturbance=cs['disturbance'], duration=duration, reach=reach)
         out.append(dict(case=case, gains=gains, t=r['t'], q=r['q'], qd=r['qd'],
                         tau9=r['tau9'], **cs))
     return out
