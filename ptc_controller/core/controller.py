@@ -48,8 +48,9 @@ step). Then, from the state captured at t_i:
     ``path`` option, tasks/joint_path.JointPathPoseReference; a documented deviation);
   - the joint-limit rows have integral action (tasks/joint_limits.py, ``mode='pid'``);
   - the arm joints' rated-speed rows sit between the limit and pose levels
-    (tasks/joint_speed.py, ``speed_rows``), their targets corrected by a joint-space
-    estimate of the model's perturbation (core/joint_perturbation.py), their onsets
+    (tasks/joint_speed.py, ``speed_rows``); a joint-space estimate of the model's
+    perturbation corrects the model's bias b of every level (``observer``, core/
+    joint_perturbation.py; 'speed_rows': only their targets, sessions 10-11), their onsets
     following the path's planned joint speeds (``JointSpeedLimits.follow``);
   - in a singular phase the pose level's weak directions give way to the path level
     (tasks/joint_path.py "Singular phase", ``singular_phase``), and a path past 180 deg keeps
@@ -78,7 +79,7 @@ from ptc_controller.core.saturation import SATURATIONS, scaled_levels
 from ptc_controller.core.fast_hierarchy import new_stack
 from ptc_controller.core.fast_step import FusedTick
 from ptc_controller.core.tasks.joint_limits import JointLimits
-from ptc_controller.core.joint_perturbation import make_estimate
+from ptc_controller.core.joint_perturbation import OBSERVER_USES, make_estimate, observed_terms
 from ptc_controller.core.tasks.joint_speed import JointSpeedLimits
 from ptc_controller.core.tasks.joint_path import (SINGULAR_PHASES, JointPathPoseReference,
                                                   JointPathPosture, JointTBGReference)
@@ -100,8 +101,7 @@ REACH_MODES = ('paper', 'goal_aware')
 GOAL_SWITCHES = ('reset', 'bumpless')    # the integrators at a new goal (core/goal_switch.py)
 
 
-def _choice(name, value, allowed):
-    """``value`` if it is one of ``allowed``, else a ValueError naming the option."""
+def _choice(name, value, allowed):    # value, or a ValueError naming the option
     if value not in allowed:
         raise ValueError(f'{name} must be one of {allowed}, got {value!r}')
     return value
@@ -155,11 +155,13 @@ class PredefinedTimeController:
     lengthened to the plan's shortest feasible t_s (core/goal_plan.window_s).
     ``saturation`` (goal-aware, 20 N m): 'scale' (default) the path, then the pose level
     within the limit (core/saturation.py), 'clip' each actuator after the hierarchy.
+    ``observer`` (with the speed rows): the perturbation estimate's use, 'all_levels'
+    (default) or 'speed_rows' (core/joint_perturbation.observed_terms).
     """
 
     def __init__(self, model, gains, kind='stc', posture=True, reach='paper', limit_mode=None,
                  singular_phase='demote_direction', speed_rows=None, goal_switch=None,
-                 infeasible='keep', saturation='scale'):
+                 infeasible='keep', saturation='scale', observer='all_levels'):
         _choice('kind', kind, ('stc', 'pd'))
         _choice('reach', reach, REACH_MODES)
         if goal_switch is None:
@@ -167,13 +169,14 @@ class PredefinedTimeController:
         self.bumpless = _choice('goal_switch', goal_switch, GOAL_SWITCHES) == 'bumpless'
         self.infeasible = _choice('infeasible', infeasible, goal_plan.INFEASIBLE_POLICIES)
         self.saturation = _choice('saturation', saturation, SATURATIONS)
+        self.observer = _choice('observer', observer, OBSERVER_USES)
         self.model, self.gains, self.kind, self.reach = model, gains, kind, reach
         goal_aware = reach == 'goal_aware'
         if limit_mode is None:
             limit_mode = 'pid' if goal_aware else 'pd'
         nv = model.nv
         arm_idx = np.arange(nv)[ARM]
-        self.tracking = PredefinedTimeTracking(gains, kind)
+        self.tracking = PredefinedTimeTracking(gains, kind, bounded=goal_aware)
         self.pose = PoseTask(nv, law=self.tracking)
         self.limits = JointLimits(arm_idx, model.lower[ARM], model.upper[ARM],
                                   gains.buffer_fraction, gains.ramp_fraction,
@@ -186,15 +189,11 @@ class PredefinedTimeController:
         if goal_aware:
             self._goal_aware(model, gains, singular_phase)
         self.tasks = [self.limits, self.pose] + ([self.posture] if posture else [])
-        self.speed = None
-        if speed_rows is None:
-            speed_rows = goal_aware
-        self.perturbation = None
-        if speed_rows:
+        self.speed = self.perturbation = None
+        if goal_aware if speed_rows is None else speed_rows:
             self.speed = self.add_task(JointSpeedLimits(arm_idx, nv, model.velocity_limit[ARM]),
                                        priority=1)
-            # what the speed rows subtract from their targets (core/joint_perturbation.py)
-            self.perturbation = make_estimate(nv)
+            self.perturbation = make_estimate(nv)       # core/joint_perturbation.py
         if isinstance(self.pose.demotion, KinematicDemotion):
             # the rows above the pose level that take joints away from it
             self.pose.demotion.above = tuple(t for t in (self.limits, self.speed) if t)
@@ -372,9 +371,9 @@ class PredefinedTimeController:
         # CDR payload) are read-only and may be unaligned, a numba type of their own that
         # would compile new kernel specializations inside the loop (test_kernels_warm.py)
         q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)
-        terms = self.model.compute(q, qd)
-        if self.perturbation is not None:
-            self.speed.bias[:] = self.perturbation.measure(t, qd)[self.speed.index]
+        terms = model_terms = self.model.compute(q, qd)
+        if self.perturbation is not None:     # b corrected, or the speed rows' bias set
+            terms = observed_terms(self.perturbation, self.observer, t, qd, terms, self.speed)
         c1 = time.perf_counter()
         if not self.has_goal:  # first step: hold the start pose (no window)
             self._hold_pose(terms.ee_position, terms.ee_rotation, q)
@@ -389,7 +388,7 @@ class PredefinedTimeController:
         done = fused is not None and fused.run(t, q, qd, terms)
         if done:        # core/fast_step.py: tasks, stack and mapping in one kernel
             tau, solves = done
-            self._commanded(t, q, qd, terms)
+            self._commanded(t, q, qd, model_terms)
             c2 = c3 = time.perf_counter()
             timings = {'model': c1 - c0, 'tasks': 0.0, 'hierarchy': c3 - c1, 'mapping': 0.0,
                        'total': c3 - c0}
@@ -411,7 +410,7 @@ class PredefinedTimeController:
             actuation.actuators_from_generalized(float(q[2]), tau, out=self._tau9)
             if limit is not None:   # goal-aware only (module docstring)
                 np.clip(self._tau9, -limit, limit, out=self._tau9)
-        self._commanded(t, q, qd, terms)
+        self._commanded(t, q, qd, model_terms)
         c4 = time.perf_counter()
         timings = {'model': c1 - c0, 'tasks': c2 - c1, 'hierarchy': c3 - c2,
                    'mapping': c4 - c3, 'total': c4 - c0}

@@ -401,7 +401,7 @@ def warm_up():
                terms.Jdot_qd, q, qd, pl.rotation, pl.translation, Jr, Jdqr, _NO_HINT, False,
                False, _NO_OFFSET, 0.002, 20.0, True, True, np.zeros(ft.J0 + 6 * nv),
                np.array([0, 0, 0, 1.0, 0, 0, 0]), np.zeros(ft.J0 + 6 * nv),
-               np.zeros((7, nv)), np.zeros((3, 6)), np.zeros((2, 6)), 0.0, np.zeros((8, 6)),
+               np.zeros((7, nv)), np.zeros((3, 6)), np.zeros((2, 6)), 0.0, np.zeros((9, 6)),
                np.zeros(6), idx, lim, np.zeros(10), five[0], five[1], five[2], np.zeros(3),
                np.zeros(6), idx, np.ones(5), np.ones(5) * 2.0, np.zeros(3), five[3], five[4],
                five[5], five[6], np.zeros(5), np.zeros(nv), np.zeros((nv, M)), np.zeros(M),
@@ -410,7 +410,7 @@ def warm_up():
                np.zeros(4, np.bool_), np.zeros(9))
     args = (np.zeros(ft.J0 + 6 * nv), np.array([0, 0, 0, 1.0, 0, 0, 0]),
             np.zeros(ft.J0 + 6 * nv), np.zeros((7, nv)), np.zeros((3, 6)), np.zeros((2, 6)),
-            0.0, np.zeros((8, 6)), idx, lim, np.zeros(10), five[0], five[1], five[2],
+            0.0, np.zeros((9, 6)), idx, lim, np.zeros(10), five[0], five[1], five[2],
             np.zeros(3), np.zeros(6), idx, np.ones(5), np.ones(5) * 2.0, np.zeros(3),
             five[3], five[4], five[5], five[6])
     L = np.zeros((nv, nv))
@@ -420,7 +420,7 @@ def warm_up():
     lam, U = sym_eigh(np.eye(6))            # the types of a near-singular tick's (F order)
     rotated_stack(lam, U, 1e-3, np.zeros(6), np.inf, np.zeros((nv, 6)), np.zeros(6),
                   np.zeros(6), np.zeros(6), terms.A, terms.b, q, qd, 20.0, True, True,
-                  np.zeros((7, nv)), np.zeros((8, 6)), np.zeros(6),
+                  np.zeros((7, nv)), np.zeros((9, 6)), np.zeros(6),
                   five[0], five[1], five[3], five[4], np.zeros(5), np.zeros(nv),
                   np.zeros((nv, M)), np.zeros(M), np.zeros(M), np.ones(M), starts, np.ones(4),
                   1e-3, True, L, np.zeros((nv, M + 1)), np.zeros(M), np.zeros(nv), np.zeros(4),

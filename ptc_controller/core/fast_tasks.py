@@ -161,7 +161,7 @@ def pose_update(R, p, J, Jdq, qd, goal, hint, use_hint, out):
 
 # ------------------------------------------------------------------- tracking + eq. 6
 # rows of SuperTwisting's state buffer
-K_FR, K1, K2, V, S, U, SIGN, DEFICIT = range(8)
+K_FR, K1, K2, V, S, U, SIGN, DEFICIT, BOUNDED = range(9)
 
 
 @njit(cache=True)
@@ -184,14 +184,21 @@ def track_stc(e1, e2, refs, initial, h, tbg, dt, aw_rate, st):
             for k in range(m):
                 refs[i, k] = a * initial[0, k] + b * initial[1, k]
     for k in range(m):
-        v0 = st[V, k] - dt * st[SIGN, k] * st[K2, k]
-        v = v0
-        if aw_rate != 0.0:      # SuperTwisting.update's bounded back-calculation
-            v = v0 - dt * aw_rate * st[DEFICIT, k]
-            if v * v0 < 0.0:
-                v = 0.0
-            elif abs(v) > abs(v0):
-                v = v0
+        if st[BOUNDED, k] != 0.0:       # SuperTwisting.update's bounded back-calculation
+            v0 = st[V, k] - dt * st[SIGN, k] * st[K2, k]
+            v = v0
+            if aw_rate != 0.0:
+                v = v0 - dt * aw_rate * st[DEFICIT, k]
+                if v * v0 < 0.0:
+                    v = 0.0
+                elif abs(v) > abs(v0):
+                    v = v0
+        else:                           # the unbounded one (the paper's reach)
+            sg = st[SIGN, k] * st[K2, k]
+            if aw_rate != 0.0:
+                sg += aw_rate * st[DEFICIT, k]
+            sg *= dt
+            v = st[V, k] - sg
         st[V, k] = v
         tmp = e2[k] - refs[1, k]
         kfr = st[K_FR, k]
@@ -264,7 +271,7 @@ def warm_up():
         for Rm in (R, np.asfortranarray(R)):
             pose_update(Rm, np.zeros(3), Jm, np.zeros(6), np.zeros(nv),
                         np.array([0, 0, 0, 1.0, 0, 0, 0]), (0.0, 0.0, 0.0, 0.0), False, out)
-    st = np.zeros((8, 6))
+    st = np.zeros((9, 6))
     # the hint and h are tuples at every call site (PoseTask.relative, evaluate_scalar): a
     # different type would compile a new specialization inside the first goal's ticks
     track_stc(out[E0:E0 + 6], out[ED0:ED0 + 6], np.zeros((3, 6)), np.zeros((2, 6)),

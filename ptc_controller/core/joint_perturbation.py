@@ -1,5 +1,6 @@
-"""A joint-space estimate of the acceleration perturbation, for the rated-speed rows
-(tasks/joint_speed.py; the goal-aware reach, issue 13).
+"""A joint-space estimate of the acceleration perturbation, and its use: the model's bias of
+every level corrected by it (session 12), or the rated-speed rows' targets only
+(tasks/joint_speed.py; sessions 10-11); the goal-aware reach, issue 13.
 
 The inverse dynamics commands tau = A qdd* + b with the controller's model; the robot then
 achieves qdd = qdd* + rho. With a perfect model and no force rho = 0; under the Section 5
@@ -28,6 +29,21 @@ T = 10 ms (5 ticks at 500 Hz): fast against the row's double pole at -20 rad/s, 
 against the tick. A gap (dt <= 0 or > MAX_DT) skips the update; the estimate is kept across
 goals (the perturbation belongs to the robot, not to the goal).
 
+Its use (``observed_terms``, the controller's ``observer``). 'all_levels' (default since
+session 12): the hierarchy solves with the model's bias corrected, b_hat = b - A rho_hat, so
+tau = A qdd* + b - A rho_hat and the robot achieves qdd = qdd* + rho - rho_hat at every level
+(a disturbance observer under the inverse dynamics: the joint-limit rows, the speed rows,
+the pose and path levels alike; the speed rows then subtract nothing themselves). The
+estimate stays unbiased: qdd*_prev = A^-1 (tau - b) of the torque sent includes -rho_hat,
+so qdd_meas - qdd*_prev is rho whatever rho_hat was. The super-twisting integrator (eq. 6)
+is left the residual rho - rho_hat, which varies far more slowly than rho. Measured
+in-process (tools/gain_derivation.closed_loop, Table 1 case 3, model x 0.8, 2 sin(t) N, the
+paper's gains k1 = 8, k2 = 6, goal-aware reach): |e_p(t_f)| 13.3 mm, |e_Q(t_f)| 0.146 with the
+speed rows' use only; 0.00117 mm, 2.1e-6 with 'all_levels', peak arm speed 1.47 -> 0.41 rad/s:
+the paper's gains then meet the paper's case 3, where the STC alone needed k2 > 147 on one
+coordinate (README "Results"). 'speed_rows': the rows subtract rho_hat_j from their
+targets, the rest of the hierarchy is the model's (sessions 10-11).
+
 Two implementations: ``JointPerturbation`` (numpy, the reference) and
 ``FastJointPerturbation`` (two numba kernels, the same formulas with A^-1 by Cholesky and the
 eq. 26 mapping as the kernel ``generalized``; agree to 1e-12, test/core/test_joint_perturbation.py): the numpy one
@@ -35,6 +51,7 @@ costs ~15 us per tick (mostly np.linalg.solve and the mapping), ~a fifth of the 
 step, the kernels ~3.5 us (timeit, both calls, on the shared machine). ``make_estimate`` picks by PTC_TASKS (core/fast_tasks.impl).
 """
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -44,6 +61,19 @@ from ptc_controller.core.fast_linalg import backward, cholesky, forward, njit
 from ptc_controller.core.robot import MAX_DT
 
 TIME_CONSTANT_S = 0.01
+OBSERVER_USES = ('all_levels', 'speed_rows')     # the estimate's use (module docstring)
+
+
+def observed_terms(estimate, use, t, qd, terms, speed):
+    """The tick's estimate (``estimate.measure``) put to ``use``: model terms with the bias
+    b - A rho_hat ('all_levels'; a new ModelTerms, ``terms`` untouched: the estimate's own
+    record needs the model's b), or ``terms`` with the speed rows' ``bias`` set
+    ('speed_rows')."""
+    rho = estimate.measure(t, qd)
+    if use == 'speed_rows':
+        speed.bias[:] = rho[speed.index]
+        return terms
+    return replace(terms, b=terms.b - terms.A @ rho)
 
 
 def make_estimate(nv, time_constant=TIME_CONSTANT_S):

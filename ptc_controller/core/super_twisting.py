@@ -40,8 +40,9 @@ class SuperTwisting:
     integrates v' = -k2 sign(s) - d / T_aw (Astrom's back-calculation, T_aw = ``t_aw``).
     d is computed with the controller's own model, so it is exactly 0 whenever the hierarchy
     realises u -- model error and disturbances do not enter it and eq. 6 is unchanged there.
-    Bounded (session 12): the back-calculation moves v toward zero and stops there; it
-    never moves v away from zero. Why: unbounded, a long phase in which u is not realised
+    Bounded (``bounded``, the goal-aware reach's; the paper's reach keeps the unbounded one,
+    test_goal_default_unchanged.py): the back-calculation moves v toward zero and stops
+    there; it never moves v away from zero. Why: unbounded, a long phase in which u is not realised
     (a rated-speed row holding a joint the pose level needs, the pose level near-singular)
     made v absorb the whole -k1 |s|^1/2 sign(s) term, and after the phase the wound v
     cancelled the correction: sweep problem 12 at t_s = 2 s (seed 0, nominal) had v = -18
@@ -49,11 +50,12 @@ class SuperTwisting:
     unwound at k2 = 6 per second.
     """
 
-    def __init__(self, m, k_fr, k1, k2, t_aw=0.0):
+    def __init__(self, m, k_fr, k1, k2, t_aw=0.0, bounded=False):
         self.m = int(m)
         # gains and state as rows of one buffer (fast_tasks.track_stc's layout: k_fr, k1, k2,
-        # v, s, u, sign, deficit); the attributes are views of its rows
-        self._state = st = np.zeros((8, self.m))
+        # v, s, u, sign, deficit, bounded); the attributes are views of its rows
+        self._state = st = np.zeros((9, self.m))
+        st[8] = 1.0 if bounded else 0.0             # the bounded back-calculation, per row
         st[0] = _per_coordinate(k_fr, self.m, 'k_fr')
         st[1] = _per_coordinate(k1, self.m, 'k1')
         st[2] = _per_coordinate(k2, self.m, 'k2')
@@ -90,15 +92,20 @@ class SuperTwisting:
         by this object (overwritten by the next call).
         """
         s, u, sg, tmp = self.s, self.u, self._sign, self._tmp
+        bounded = self._state[8] != 0.0
+        if self._aw_rate and bounded.any():           # bounded back-calculation: toward
+            v0 = self.v - dt * self.k2 * sg           # zero, never past it
+            v1 = v0 - dt * self._aw_rate * self._deficit
+            v1[v1 * v0 < 0.0] = 0.0
+            away = np.abs(v1) > np.abs(v0)
+            v1[away] = v0[away]
         sg *= self.k2
+        if self._aw_rate:
+            sg += self._aw_rate * self._deficit       # back-calculation (anti-windup)
         sg *= dt
         self.v -= sg                                  # v_k = v_{k-1} - dt k2 sign(s_{k-1})
-        if self._aw_rate:                             # back-calculation (anti-windup),
-            v0 = self.v.copy()                        # toward zero, never past it
-            np.subtract(v0, dt * self._aw_rate * self._deficit, out=self.v)
-            self.v[self.v * v0 < 0.0] = 0.0
-            away = np.abs(self.v) > np.abs(v0)
-            self.v[away] = v0[away]
+        if self._aw_rate and bounded.any():
+            self.v[bounded] = v1[bounded]
         np.subtract(e2, e2d, out=tmp)                 # e2 - e2^d
         np.subtract(e1, e1d, out=s)
         s *= self.k_fr

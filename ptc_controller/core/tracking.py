@@ -23,12 +23,14 @@ _NO_H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class PredefinedTimeTracking:
-    """``PredefinedTimeTracking(gains, kind='stc'|'pd', m=6)``: u_r for m task coordinates."""
+    """``PredefinedTimeTracking(gains, kind='stc'|'pd', m=6)``: u_r for m task coordinates;
+    ``bounded``: the STC's bounded back-calculation (super_twisting.py; the goal-aware reach)."""
 
-    def __init__(self, gains, kind='stc', m=6):
+    def __init__(self, gains, kind='stc', m=6, bounded=False):
         self.tbg = TimeBaseGenerator(gains.t_s, r=gains.tbg_degree)
         if kind == 'stc':
-            self.law = SuperTwisting(m, gains.k_fr, gains.k1, gains.k2, gains.antiwindup_time)
+            self.law = SuperTwisting(m, gains.k_fr, gains.k1, gains.k2, gains.antiwindup_time,
+                                     bounded=bounded)
         else:
             self.law = PDLike(m, gains.pd_kp, gains.pd_kd)
         # [e_1i; e_2i] and the references [e^d; e^d'; e^d''] as rows of two buffers, so the

@@ -71,12 +71,16 @@ def _run(ctl, true, q, qd, t, steps, goal):
     return q, qd, t, peak
 
 
-def _switch_peak(goal_switch_mode):
+def _switch_peak(goal_switch_mode, observer='speed_rows'):
     """Table 1 case 1 reached in 1 s and held under the 0.8 model; then the goal is sent
-    again (the same pose): the peak arm speed in the 0.3 s after that second goal."""
+    again (the same pose): the peak arm speed in the 0.3 s after that second goal. The
+    contrast is made with the perturbation estimate correcting the speed rows only (sessions
+    10-11): correcting every level's bias (the default since session 12) keeps the arm still
+    with a reset integrator too (measured: 1.3e-4 rad/s either way)."""
     true = RobotModel()
     ctl = PredefinedTimeController(RobotModel(inertia_scale=0.8), load_gains('paper', t_s=1.0),
-                                   reach='goal_aware', goal_switch=goal_switch_mode)
+                                   reach='goal_aware', goal_switch=goal_switch_mode,
+                                   observer=observer)
     goal = cases.goal()
     q, qd = np.asarray(cases.start(1)[0], float), np.zeros(8)
     q, qd, t, _ = _run(ctl, true, q, qd, 0.0, 1000, goal)          # reach + 1 s hold
@@ -93,6 +97,8 @@ def test_bumpless_switch_keeps_the_arm_still_reset_lets_it_sag():
     assert ctl.bumpless and ctl.posture.carry_integral   # the hold was sliding
     assert bumpless < 0.05, bumpless
     assert reset > 5.0 * bumpless, (reset, bumpless)
+    observed, _ = _switch_peak('reset', observer='all_levels')
+    assert observed < 0.05, observed
 
 
 def test_defaults_paper_reset_goal_aware_bumpless(model):

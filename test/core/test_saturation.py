@@ -42,11 +42,13 @@ def _saturating(ctl, model):
 
 
 def _first_levels_error(ctl, model, q, qd, tau9):
-    """max |e''_achieved - e''*| over the fully active speed rows, e'' from the true model
-    under the applied actuator torques (eq. 26, then A qdd + b = tau)."""
+    """max |e''_achieved - e''*| over the fully active speed rows, e'' from the model the
+    hierarchy solves with (its bias corrected by the perturbation estimate, the controller's
+    ``observer``) under the applied actuator torques (eq. 26, then A qdd + b_hat = tau)."""
     terms = model.compute(q, qd)
     tau8 = actuation.generalized_from_actuators(float(q[2]), tau9)
-    qdd = np.linalg.solve(terms.A, tau8 - terms.b)
+    b_hat = terms.b - terms.A @ ctl.perturbation.rho
+    qdd = np.linalg.solve(terms.A, tau8 - b_hat)
     speed = ctl.speed
     full = speed.activation >= 1.0
     assert full.sum() >= 3, speed.activation

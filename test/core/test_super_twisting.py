@@ -99,10 +99,11 @@ def test_pd_like():
 
 @pytest.mark.parametrize('impl', ['numpy', 'kernel'])
 def test_back_calculation_unwinds_toward_zero_never_past_it(impl):
-    """A sustained deficit (u not realised: the hierarchy gave its joint to a higher level)
-    moves v toward zero and holds it there, whatever the sign of s; the integration of eq. 6
-    is unchanged without a deficit; the compiled kernel (fast_tasks.track_stc) does the
-    same as the numpy update."""
+    """Bounded (the goal-aware reach's): a sustained deficit (u not realised: the hierarchy
+    gave its joint to a higher level) moves v toward zero and holds it there, whatever the
+    sign of s; the integration of eq. 6 is unchanged without a deficit; the compiled kernel
+    (fast_tasks.track_stc) does the same as the numpy update. Unbounded (the paper's
+    reach's, the default) the same deficit winds v past zero."""
     refs = np.zeros((3, 2))
     zero = np.zeros(2)
 
@@ -111,7 +112,7 @@ def test_back_calculation_unwinds_toward_zero_never_past_it(impl):
             return stc.update(e1, zero, zero, zero, zero, DT)
         return stc.update_refs(e1, zero, refs, DT)
 
-    stc = SuperTwisting(2, 30.0, 8.0, 6.0, t_aw=0.05)
+    stc = SuperTwisting(2, 30.0, 8.0, 6.0, t_aw=0.05, bounded=True)
     stc.v[:] = [3.0, -3.0]
     e1 = np.array([-0.1, 0.1])        # s < 0 / > 0: eq. 6 integrates v up / down by k2
     for _ in range(5):
@@ -128,3 +129,9 @@ def test_back_calculation_unwinds_toward_zero_never_past_it(impl):
     v = stc.v.copy()
     tick(stc, e1)
     np.testing.assert_allclose(stc.v, v + DT * 6.0 * np.array([1.0, -1.0]))
+    unbounded = SuperTwisting(2, 30.0, 8.0, 6.0, t_aw=0.05)
+    unbounded.v[:] = [3.0, -3.0]
+    for _ in range(2000):
+        unbounded.back_calculate(np.sign(unbounded.u) * 50.0)
+        tick(unbounded, e1)
+    assert unbounded.v[0] < -5.0 and unbounded.v[1] > 5.0        # wound the other way

@@ -36,7 +36,10 @@ Session 10: the rows' targets also subtract the joint's perturbation estimate rh
 (``bias``, core/joint_perturbation.py), so a row that comes on achieves its own target under
 model error from its first tick instead of waiting for its integral: traced on sweep problem
 47 (t_s = 2 s, 0.8 model + force), arm_joint_4's row asked -13 rad/s^2 while the joint
-accelerated at +90 rad/s^2 (peak 3.71 rad/s); with the estimate 1.45 rad/s.
+accelerated at +90 rad/s^2 (peak 3.71 rad/s); with the estimate 1.45 rad/s. Since session 12 the estimate
+corrects the model's bias of every level by default (core/joint_perturbation.py
+'all_levels'; ``bias`` then stays 0): the row achieves its target the same way, and so do
+the others; the controller's ``observer='speed_rows'`` keeps this row-only use.
 
 Session 11: **the onset follows the plan.** A path the feasibility check passes may plan an
 arm joint up to pi/2, but the rows came on from 0.8 pi/2 and pulled it back to 0.8 pi/2, so a
