@@ -30,14 +30,22 @@ def findings(results):
         m = cs['case3']
         g = results.get('gains') or {}
         need = (g.get('paper_gains') or {}).get('k2_needed_for_bounds_measured_with_derived_gains')
-        out.append(
-            f'**case3 with the paper\'s gains** does not reach the target: |e_p(t_f)| = '
-            f'{mm(m["e_p_tf_m"])}, |e_Q(t_f)| = {fnum(m["e_Q_tf"])}. Reason found: k2 = 6 is far '
-            f'below what the measured perturbation needs'
-            + (f' (k2 > {", ".join(f"{v:.3g}" for v in need)} for x, y, z, qx, qy, qz)'
-               if need else '') +
-            '; the light wrist turns the 2 sin(t) N force and the 20 % uncompensated gravity '
-            'into task accelerations whose derivative exceeds k2.')
+        bound = (f' (k2 > {", ".join(f"{v:.3g}" for v in need)} for x, y, z, qx, qy, qz)'
+                 if need else '')
+        errors = f'|e_p(t_f)| = {mm(m["e_p_tf_m"])}, |e_Q(t_f)| = {fnum(m["e_Q_tf"])}'
+        if m['targets']['all_met']:
+            out.append(
+                f'**case3 with the paper\'s gains** converges: {errors}, peak arm speed '
+                f'{fnum(m["peak_arm_joint_speed_rad_s"], ".2f", " rad/s")}. The goal-aware '
+                'reach\'s perturbation estimate corrects the model\'s bias of every level '
+                '(core/joint_perturbation.py), so the STC is left a residual that k2 = 6 '
+                f'rejects; the STC alone needed far more{bound}.')
+        else:
+            out.append(
+                f'**case3 with the paper\'s gains** does not reach the target: {errors}. '
+                f'Reason found: k2 = 6 is far below what the measured perturbation needs{bound}'
+                '; the light wrist turns the 2 sin(t) N force and the 20 % uncompensated '
+                'gravity into task accelerations whose derivative exceeds k2.')
     if ok('case3_derived'):
         m = cs['case3_derived']
         crossed = [(ARM_JOINT_NAMES[j], d) for j, d in enumerate(m.get('hard_limit_crossing_rad', []))
@@ -81,8 +89,8 @@ def findings(results):
         out.append(f'**PD-like baseline in case 3**: |e_p(t_f)| = {mm(m["e_p_tf_m"])}, |e_Q(t_f)| = '
                    f'{fnum(m["e_Q_tf"])}, peak commanded torque '
                    f'{fnum(m["peak_commanded_torque_nm"], ".1f", " Nm")}, hard limit crossed: '
-                   f'{yes(m.get("hard_limit_crossed"))}: without integral action it sags under the '
-                   f'uncompensated gravity and the force (the paper\'s contrast holds).'
+                   f'{yes(m.get("hard_limit_crossed"))}: without integral action it keeps an error under '
+                   f'the model error and the force (the paper\'s contrast holds).'
                    + ('' if m.get('controller_error_agrees', True) else
                       f' The controller abandoned the goal during the run (its own task error '
                       f'reads {mm(m.get("controller_e_p_tf_m"))} at t_f, relative to the pose '
