@@ -51,7 +51,6 @@ costs ~15 us per tick (mostly np.linalg.solve and the mapping), ~a fifth of the 
 step, the kernels ~3.5 us (timeit, both calls, on the shared machine). ``make_estimate`` picks by PTC_TASKS (core/fast_tasks.impl).
 """
 import math
-from dataclasses import replace
 
 import numpy as np
 
@@ -73,7 +72,7 @@ def observed_terms(estimate, use, t, qd, terms, speed):
     if use == 'speed_rows':
         speed.bias[:] = rho[speed.index]
         return terms
-    return replace(terms, b=terms.b - terms.A @ rho)
+    return terms.with_bias(terms.b - terms.A @ rho)
 
 
 def make_estimate(nv, time_constant=TIME_CONSTANT_S):

@@ -34,6 +34,11 @@ class ModelTerms:
     J: np.ndarray
     Jdot_qd: np.ndarray
 
+    def with_bias(self, b):
+        """These terms with the bias ``b`` (a new object sharing the other arrays; direct
+        construction: dataclasses.replace costs 2 us a tick here)."""
+        return ModelTerms(self.A, b, self.ee_position, self.ee_rotation, self.J, self.Jdot_qd)
+
 
 def scale_inertias(model: pin.Model, factor: float) -> None:
     """Multiply every body's mass, first moment and rotational inertia by ``factor`` in place
