@@ -213,9 +213,10 @@ class Stack:
                                 'the controller to accept the goal', alive=self.alive())
                 break
             except TimeoutError:
-                if time.monotonic() >= deadline:
+                if time.monotonic() >= deadline:   # its log says whether it saw the goal
                     raise TimeoutError('the controller never accepted the goal sent on '
-                                       '/goal_pose') from None
+                                       '/goal_pose; its log ends:\n'
+                                       + self.children['controller'].tail()) from None
         return stamp_seconds(self.probe.received(name)[-1])
 
     def check_alive(self):
