@@ -43,6 +43,7 @@ class Client:
     def __init__(self, ws):
         self.ws = ws
         self.channels, self.by_topic = {}, {}
+        self.wanted = {}             # topic -> the channel id subscribed to
         self.unadvertised, self.status = [], []
         self.subscriptions, self.received = {}, {}
         self.server_info = json.loads(self.ws.recv(timeout=TIMEOUT))
@@ -71,6 +72,10 @@ class Client:
             for c in op['channels']:
                 self.channels[c['id']] = c
                 self.by_topic[c['topic']] = c
+                if self.wanted.get(c['topic'], c['id']) != c['id']:
+                    # re-advertised under a new id (its publisher was missed by one graph
+                    # poll): subscribe again, as Foxglove's app does; seen once in CI
+                    self._send_subscriptions([c['topic']])
         elif op['op'] == 'unadvertise':
             for cid in op['channelIds']:
                 self.unadvertised.append(self.channels.pop(cid)['topic'])
@@ -80,11 +85,15 @@ class Client:
 
     def subscribe(self, *topic_names):
         self.pump(lambda: all(t in self.by_topic for t in topic_names), what=str(topic_names))
+        self._send_subscriptions(topic_names)
+
+    def _send_subscriptions(self, topic_names):
         subs = []
         for name in topic_names:
             sub = len(self.subscriptions) + 1
             self.subscriptions[sub] = name
             self.received.setdefault(name, [])
+            self.wanted[name] = self.by_topic[name]['id']
             subs.append({'id': sub, 'channelId': self.by_topic[name]['id']})
         self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
 
