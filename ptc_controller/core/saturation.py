@@ -80,10 +80,10 @@ def scaled_levels(stack, terms, levels, tau, reports, yaw, pose, limit):
 @njit(cache=True)
 def scaled_lower(A, b, q, Jt, target, drift, act, starts, weights, eps, release, L, X, mu, z,
                  tau, mins, damped, limit, tau9):
-    """core/saturation.py in the kernel: if the stack's tau (8,) maps to an actuator beyond
-    ``limit``, the path level's rows (from starts[3]) and then, if that is not enough, the
-    pose level's (starts[2] to starts[3]) are scaled (saturation.scaled_pair). L, X, mu,
-    mins, damped do not depend on the targets (each solve rewrites them equal)."""
+    """``scaled_levels`` in the fused kernel (core/fast_step.stack_part): if the stack's tau
+    (8,) maps to an actuator beyond ``limit``, the path level's rows (from starts[3]) and
+    then, if that is not enough, the pose level's (starts[2] to starts[3]) are scaled. L, X,
+    mu, mins, damped do not depend on the targets (each solve rewrites them equal)."""
     ft.actuate(q[2], tau, limit, False, tau9)
     if not _over(tau9, limit):
         return

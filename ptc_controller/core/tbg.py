@@ -79,11 +79,6 @@ def _gram(r, order=3):
     return Q
 
 
-def _jerk_gram(r):
-    """Q with c^T Q c = integral_0^1 (p''')^2 dx for p = sum c_k x^k."""
-    return _gram(r, 3)
-
-
 def kkt_coefficients(r, criterion='jerk'):
     """Coefficients (2, r+1), ascending powers, least ``criterion`` (CRITERIA), by the KKT
     system of the QP."""

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ptc_controller.core.tbg import (TimeBaseGenerator, _constraints, _jerk_gram, rate_peak,
+from ptc_controller.core.tbg import (TimeBaseGenerator, _constraints, _gram, rate_peak,
                                      closed_form_coefficients, kkt_coefficients,
                                      normalized_coefficients)
 
@@ -66,7 +66,7 @@ def test_kkt_is_least_jerk():
     """For r > 5 any other feasible polynomial has at least the KKT solution's jerk cost."""
     r = 8
     C, _ = _constraints(r)
-    Q = _jerk_gram(r)
+    Q = _gram(r, 3)                  # the squared jerk's
     c = kkt_coefficients(r)
     null = np.linalg.svd(C)[2][C.shape[0]:].T  # directions keeping eq. 3
     rng = np.random.default_rng(1)
